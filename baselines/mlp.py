@@ -1,0 +1,53 @@
+"""The 2x64 Tanh networks the paper uses everywhere, in torch (to train) and numpy (to act fast).
+
+Acting one observation at a time through torch costs ~26 us per forward pass on one thread; the
+same network in numpy costs ~5 us. Learners therefore train the torch module and act with a numpy
+copy of its weights, refreshed after every update.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+
+def mlp(in_dim: int, out_dim: int, hidden: int = 64) -> nn.Sequential:
+    """Linear-Tanh-Linear-Tanh-Linear; the output layer is left linear (logits or a value)."""
+    return nn.Sequential(
+        nn.Linear(in_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, out_dim)
+    )
+
+
+class NumpyMLP:
+    """A numpy copy of a :func:`mlp` module: ``__call__`` maps (d,) or (N, d) inputs to outputs."""
+
+    def __init__(self, weights: list[np.ndarray]):
+        # weights = [W1, b1, W2, b2, W3, b3] with W of shape (in, out)
+        self.weights = [np.asarray(w, dtype=np.float64) for w in weights]
+
+    @classmethod
+    def from_module(cls, module: nn.Sequential) -> "NumpyMLP":
+        linears = [m for m in module if isinstance(m, nn.Linear)]
+        weights = []
+        for layer in linears:
+            weights.append(layer.weight.detach().numpy().T.copy())
+            weights.append(layer.bias.detach().numpy().copy())
+        return cls(weights)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        w1, b1, w2, b2, w3, b3 = self.weights
+        h = np.tanh(x @ w1 + b1)
+        h = np.tanh(h @ w2 + b2)
+        return h @ w3 + b3
+
+
+def softmax(logits: np.ndarray) -> np.ndarray:
+    z = np.exp(logits - logits.max(axis=-1, keepdims=True))
+    return z / z.sum(axis=-1, keepdims=True)
+
+
+def set_torch_threads() -> None:
+    """One torch thread per trial: trials run side by side on the cores, not inside one."""
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)

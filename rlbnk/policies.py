@@ -1,0 +1,68 @@
+"""The two hybrid policies of section 4.2, as guides that plug into a policy-gradient learner.
+
+A guide answers two questions per step (the seam the PPO learner in ``baselines.ppo`` calls):
+
+- ``augment(obs)``: the refine module's input. RLBNK-concat (eq. 18) feeds [s, p]; RLBNK-switch feeds s.
+- ``advise(obs)``: an action that overrides the refine module, with its confidence, or None.
+  RLBNK-switch (eq. 19) lets the knowledge module act with argmax(p) when max(p) > threshold.
+
+The knowledge module is fixed: neither guide has trainable parameters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rlbnk.knowledge import KnowledgeModule
+
+
+class ConcatPolicy:
+    """RLBNK-concat: the refine module sees the observation and the decision confidence p."""
+
+    def __init__(self, knowledge: KnowledgeModule):
+        self.knowledge = knowledge
+        self.extra_dim = knowledge.n_actions
+
+    def augment(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([obs, self.knowledge(obs)])
+
+    def augment_batch(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([obs, self.knowledge.batch(obs)], axis=1)
+
+    def advise(self, obs: np.ndarray) -> None:
+        return None
+
+
+class SwitchPolicy:
+    """RLBNK-switch: the knowledge module acts where it is confident, the refine module elsewhere."""
+
+    def __init__(self, knowledge: KnowledgeModule, threshold: float = 0.8):
+        if not threshold >= 0.0:
+            # A threshold >= 1 is allowed: it disables the knowledge module (an ablation).
+            raise ValueError(f"switch threshold must be >= 0, got {threshold}")
+        self.knowledge = knowledge
+        self.threshold = threshold
+        self.extra_dim = 0
+
+    def augment(self, obs: np.ndarray) -> np.ndarray:
+        return obs
+
+    def augment_batch(self, obs: np.ndarray) -> np.ndarray:
+        return obs
+
+    def advise(self, obs: np.ndarray) -> tuple[int, float] | None:
+        """(argmax p, max p) when max p > threshold, else None (strictly greater, as eq. 19)."""
+        p = self.knowledge(obs)
+        a = int(p.argmax())
+        confidence = float(p[a])
+        return (a, confidence) if confidence > self.threshold else None
+
+    def advise_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Batched ``advise``: (actions (N,), mask (N,) True where the knowledge module acts)."""
+        p = self.knowledge.batch(obs)
+        return p.argmax(axis=1), p.max(axis=1) > self.threshold
+
+
+def knowledge_action(knowledge: KnowledgeModule, obs: np.ndarray) -> int:
+    """The knowledge module alone: always argmax p (the 'knowledge only' line of the figures)."""
+    return int(knowledge(obs).argmax())

@@ -1,0 +1,104 @@
+"""Artifacts that several trials share, built once per run in the driver and keyed by their inputs.
+
+- demonstrations: ``artifacts/demos-<key>.npz`` from the task's expert in the setting's source physics;
+- knowledge modules: ``artifacts/knowledge-<key>.json`` = NIW table + fitted module + a summary
+  (concept combinations seen, coverage at the switch threshold).
+
+Keys hash everything that determines the artifact, so two settings or methods that need the same
+thing share one file, and a file is rebuilt only when an input changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from rlbnk.abstraction import Abstraction, NIWTable, niw_search
+from rlbnk.knowledge import KnowledgeModule
+from suites import demos as demo_files
+from suites.envs import make_env
+from suites.experts import load_expert
+from suites.registry import Method, Task
+
+DEMO_SEED = 0  # one demonstration set per setting, shared by all seeds (as in the paper)
+
+
+def key_of(*parts) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(data, fh, indent=1, sort_keys=True)
+    os.replace(tmp, path)
+
+
+def demo_expectation(task: Task, physics: dict, expert: str, n_pairs: int) -> dict:
+    return {"task": task.name, "physics": physics, "expert": expert, "n_pairs": n_pairs}
+
+
+def build_demos(task: Task, physics: dict, out_dir: Path, n_pairs: int | None = None, log=print) -> Path:
+    n_pairs = n_pairs or task.demo_pairs
+    expect = demo_expectation(task, physics, task.expert, n_pairs)
+    path = out_dir / f"demos-{key_of('demos', expect, DEMO_SEED)}.npz"
+    if path.exists():
+        demo_files.load(path, expect=expect)  # a damaged cached file is an error, not a silent reuse
+        return path
+    policy, expert_meta = load_expert(task.name, task.expert)
+    demos = demo_files.collect(policy, make_env(task, physics), n_pairs, DEMO_SEED,
+                               {**expect, "expert_info": expert_meta})
+    demo_files.save(demos, path)
+    log(f"demonstrations: {n_pairs} pairs from the {task.expert} expert in {physics} "
+        f"(expert return {demos.meta['expert_return_mean']}) -> {path.name}")
+    return path
+
+
+def build_knowledge(task: Task, method: Method, demos_path: Path, out_dir: Path, log=print) -> Path:
+    demos = demo_files.load(demos_path)
+    key = key_of("knowledge", demos.meta["sha256"], method.estimator, method.thresholds, method.threshold)
+    path = out_dir / f"knowledge-{key}.json"
+    if path.exists():
+        return path
+    table = niw_search(_features(task, demos.obs), demos.actions, task.niw_grid, list(task.features), task.n_actions,
+                       dict(zip(task.features, task.feature_labels)))
+    chosen = table.thresholds if method.thresholds == "niw" else task.paper_thresholds
+    abstraction = _abstraction(task, [chosen[f] for f in task.features])
+    module = KnowledgeModule.fit(abstraction, demos.obs, demos.actions, task.n_actions,
+                                 estimator=method.estimator, action_names=task.action_names)
+    seen = module.counts > 0
+    summary = {
+        "thresholds_source": method.thresholds,
+        "thresholds": {f: chosen[f] for f in task.features},
+        "estimator": method.estimator,
+        "switch_threshold": method.threshold,
+        "combinations_seen": int(seen.sum()),
+        "combinations_total": int(module.abstraction.n_states),
+        "coverage_on_demos": module.coverage(demos.obs, method.threshold),
+        "max_p_seen": sorted(np.round(module.table[seen].max(axis=1), 3).tolist(), reverse=True),
+        "demos_sha256": demos.meta["sha256"],
+    }
+    write_json_atomic(path, {"niw": table.to_dict(), "module": module.to_dict(), "summary": summary})
+    log(f"knowledge module ({method.estimator}, {method.thresholds} thresholds {summary['thresholds']}): "
+        f"{summary['combinations_seen']}/{summary['combinations_total']} concept combinations seen, "
+        f"max p > {method.threshold} on {summary['coverage_on_demos']:.0%} of demonstration states")
+    log("NIW table:\n" + table.to_text())
+    return path
+
+
+def _abstraction(task: Task, thresholds: list[float]) -> Abstraction:
+    return Abstraction(list(task.features), thresholds, task.projection, task.offset)
+
+
+def _features(task: Task, obs: np.ndarray) -> np.ndarray:
+    return _abstraction(task, [0.0] * len(task.features)).features(obs)
+
+
+def load_knowledge(path: str | Path) -> tuple[KnowledgeModule, NIWTable, dict]:
+    data = json.loads(Path(path).read_text())
+    return KnowledgeModule.from_dict(data["module"]), NIWTable.from_dict(data["niw"]), data["summary"]

@@ -1,0 +1,134 @@
+"""Command line: ``python -m suites list | run | report | expert``.
+
+Exit status: 0 success, 1 some trials failed, 2 bad input (one line on stderr, nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+from suites.demos import DemoFileError
+from suites.registry import DefinitionError
+from suites.results import RunDirError
+
+USER_ERRORS = (DefinitionError, DemoFileError, RunDirError)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m suites", description="RLBNK reproduction suite")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("list", help="list suites, their settings and methods")
+
+    run = sub.add_parser("run", help="run a suite under Ray Tune, then write its report")
+    run.add_argument("suite", help="suite name (see `list`)")
+    run.add_argument("--seeds", type=_positive_int, help="number of seeds (0..N-1); default: the suite's")
+    run.add_argument("--episodes", type=_positive_int, help="episodes per learning trial; default: the suite's")
+    run.add_argument("--smoke", action="store_true", help="tiny budget for every setting (CI)")
+    run.add_argument("--dry-run", action="store_true", help="print the trial grid and cost estimate, run nothing")
+    where = run.add_mutually_exclusive_group()
+    where.add_argument("--num-cpus", type=_positive_int, help="CPUs of the local Ray (default: all)")
+    where.add_argument("--address", help="address of an existing Ray cluster")
+    run.add_argument("--out", type=Path, help="run folder (default results/runs/<suite>/<time>)")
+    run.add_argument("--no-report", action="store_true", help="skip the report at the end")
+
+    report = sub.add_parser("report", help="regenerate figures and tables from a run folder")
+    report.add_argument("run_dir", type=Path)
+
+    expert = sub.add_parser("expert", help="train the PPO expert of a task (writes suites/experts/<task>-ppo.npz)")
+    expert.add_argument("action", choices=["train"])
+    expert.add_argument("task", choices=["cartpole"])
+    expert.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def cmd_list() -> int:
+    from suites.registry import list_suites, load_methods, load_suite
+
+    methods = load_methods()
+    for name in list_suites():
+        suite = load_suite(name)
+        settings = ", ".join(f"{s.name} ({s.episodes} ep.)" for s in suite.settings)
+        print(f"{name}: {suite.description}")
+        print(f"    settings: {settings}")
+        print(f"    methods:  {', '.join(suite.methods)}; seeds: {suite.seeds}; "
+              f"trials: {len(suite.settings) * len(suite.methods) * suite.seeds}")
+    print("methods:")
+    for m in methods.values():
+        print(f"    {m.name:<22} {m.description}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from suites.registry import load_suite
+    from suites.runner import execute, new_run_dir, plan
+
+    suite = load_suite(args.suite)
+    the_plan = plan(suite, seeds=args.seeds, episodes=args.episodes, smoke=args.smoke)
+    if args.dry_run:
+        print(the_plan.describe())
+        return 0
+    run_dir = new_run_dir(suite.name, args.out)
+    print(f"suite {suite.name}: {len(the_plan.trials)} trials -> {run_dir}", flush=True)
+    run_dir, failed = execute(the_plan, run_dir, num_cpus=args.num_cpus, address=args.address,
+                              log=lambda line: print(line, flush=True))
+    if not args.no_report:
+        from suites.report import make_report
+
+        make_report(run_dir)
+    if failed:
+        print(f"{len(failed)} trial(s) failed: {', '.join(failed)} (tracebacks in {run_dir / 'trials'})",
+              file=sys.stderr)
+        return 1
+    print(f"done: {run_dir}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from suites.report import make_report
+
+    if not args.run_dir.is_dir():
+        raise RunDirError(f"{args.run_dir}: no such run folder")
+    make_report(args.run_dir)
+    return 0
+
+
+def cmd_expert(args) -> int:
+    from suites.experts.train import train_cartpole_expert
+
+    train_cartpole_expert(seed=args.seed)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    warnings.filterwarnings("ignore", category=FutureWarning)  # pgmpy's deprecation notices
+    args = build_parser().parse_args(argv)
+    from suites.runner import RunError
+
+    try:
+        if args.command == "list":
+            return cmd_list()
+        if args.command == "run":
+            return cmd_run(args)
+        if args.command == "report":
+            return cmd_report(args)
+        return cmd_expert(args)
+    except (*USER_ERRORS, RunError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,154 @@
+"""Demonstrations: collection from an expert into a versioned file, and loading it back safely.
+
+A demonstration file is an ``.npz`` holding transitions (so replay-based learners such as DQfD can
+use them too, not just (s, a) pairs) and a JSON ``meta`` record: format version, task, physics,
+expert, seed, number of pairs, the expert's return during collection, and a SHA-256 of the arrays.
+Loading checks all of it and fails with one line naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+
+FORMAT_VERSION = 1
+ARRAYS = ("obs", "actions", "rewards", "next_obs", "terminated", "truncated")
+
+
+class DemoFileError(Exception):
+    """A demonstration file that is missing, unreadable, inconsistent or made for something else."""
+
+
+@dataclass
+class Demonstrations:
+    obs: np.ndarray  # (N, d) float32, the state the expert acted in
+    actions: np.ndarray  # (N,) int64
+    rewards: np.ndarray  # (N,) float32, the task's reward
+    next_obs: np.ndarray  # (N, d) float32
+    terminated: np.ndarray  # (N,) bool
+    truncated: np.ndarray  # (N,) bool (time limit, or the collection stopped mid-episode)
+    meta: dict
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {name: getattr(self, name) for name in ARRAYS}
+
+    @property
+    def sha256(self) -> str:
+        return content_hash(self.arrays())
+
+
+def content_hash(arrays: dict[str, np.ndarray]) -> str:
+    digest = hashlib.sha256()
+    for name in ARRAYS:
+        a = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()
+
+
+def collect(policy: Callable[[np.ndarray], int], env: gym.Env, n_pairs: int, seed: int, meta: dict) -> Demonstrations:
+    """Run ``policy`` from ``env.reset(seed=seed)`` until ``n_pairs`` state-action pairs are collected."""
+    if n_pairs <= 0:
+        raise ValueError(f"n_pairs must be positive, got {n_pairs}")
+    cols: dict[str, list] = {name: [] for name in ARRAYS}
+    returns, ret = [], 0.0
+    obs, _ = env.reset(seed=seed)
+    while len(cols["actions"]) < n_pairs:
+        action = int(policy(obs))
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        for name, value in zip(ARRAYS, (obs, action, reward, next_obs, terminated, truncated)):
+            cols[name].append(value)
+        ret += float(reward)
+        if terminated or truncated:
+            returns.append(ret)
+            ret = 0.0
+            next_obs, _ = env.reset()
+        obs = next_obs
+    if not (cols["terminated"][-1] or cols["truncated"][-1]):
+        cols["truncated"][-1] = True  # the collection cut the last episode short
+    demos = Demonstrations(
+        obs=np.asarray(cols["obs"], dtype=np.float32),
+        actions=np.asarray(cols["actions"], dtype=np.int64),
+        rewards=np.asarray(cols["rewards"], dtype=np.float32),
+        next_obs=np.asarray(cols["next_obs"], dtype=np.float32),
+        terminated=np.asarray(cols["terminated"], dtype=bool),
+        truncated=np.asarray(cols["truncated"], dtype=bool),
+        meta={},
+    )
+    demos.meta = {
+        **meta,
+        "format_version": FORMAT_VERSION,
+        "seed": seed,
+        "n_pairs": n_pairs,
+        "episodes_completed": len(returns),
+        "expert_return_mean": float(np.mean(returns)) if returns else None,
+        "sha256": demos.sha256,
+    }
+    return demos
+
+
+def save(demos: Demonstrations, path: str | Path) -> None:
+    """Write atomically (temp file + rename), so a crash never leaves a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
+    os.close(fd)
+    try:
+        np.savez(tmp, meta=np.array(json.dumps(demos.meta, sort_keys=True)), **demos.arrays())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def load(path: str | Path, expect: dict | None = None) -> Demonstrations:
+    """Load and verify a demonstration file; ``expect`` lists metadata that must match (task, physics...)."""
+    path = Path(path)
+
+    def fail(problem: str):
+        raise DemoFileError(f"{path}: {problem}")
+
+    if not path.exists():
+        fail("file not found")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            keys = set(data.files)
+            missing = [k for k in ("meta", *ARRAYS) if k not in keys]
+            if missing:
+                fail(f"not a demonstration file (missing {', '.join(missing)})")
+            arrays = {name: data[name] for name in ARRAYS}
+            meta_text = str(data["meta"])
+    except DemoFileError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        fail(f"unreadable, truncated or corrupt ({type(exc).__name__}: {exc})")
+    try:
+        meta = json.loads(meta_text)
+    except json.JSONDecodeError:
+        fail("metadata is not valid JSON (corrupt file)")
+    version = meta.get("format_version")
+    if version != FORMAT_VERSION:
+        fail(f"format version {version!r} is not supported (this suite reads version {FORMAT_VERSION})")
+    n = len(arrays["actions"])
+    if any(len(a) != n for a in arrays.values()) or n != meta.get("n_pairs"):
+        fail(f"arrays disagree in length ({ {k: len(v) for k, v in arrays.items()} }, meta n_pairs={meta.get('n_pairs')})")
+    if arrays["obs"].shape != arrays["next_obs"].shape or arrays["obs"].ndim != 2:
+        fail(f"observation arrays have shapes {arrays['obs'].shape} and {arrays['next_obs'].shape}")
+    if content_hash(arrays) != meta.get("sha256"):
+        fail("content hash does not match its metadata (the file was modified or is corrupt)")
+    for key, want in (expect or {}).items():
+        if meta.get(key) != want:
+            fail(f"made for {key}={meta.get(key)!r}, but {want!r} is required here")
+    return Demonstrations(**arrays, meta=meta)

@@ -1,0 +1,125 @@
+"""The result store: one run folder per run, tidy per-episode records, a manifest.
+
+    <run_dir>/manifest.json        resolved suite, versions, git commit, machine, seeds, trials, artifacts
+    <run_dir>/trials/<id>.parquet  the records of one finished trial (written by the trial, atomically)
+    <run_dir>/trials/<id>.error    the traceback of a trial that failed
+    <run_dir>/records.parquet      all trials' records, plus records.csv
+    <run_dir>/artifacts/           shared demonstrations and knowledge modules
+    <run_dir>/report/              figures and tables (``python -m suites report``)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import tempfile
+from importlib import metadata
+from pathlib import Path
+
+import pandas as pd
+
+COLUMNS = ["suite", "setting", "method", "seed", "phase", "episode", "env_steps", "length", "true_return",
+           "agent_return", "knowledge_share", "wall_time"]
+WALL_TIME_COLUMNS = ["wall_time"]  # the only fields allowed to differ between two runs of one seed
+PACKAGES = ["numpy", "scipy", "torch", "gymnasium", "pgmpy", "pandas", "pyarrow", "ray", "matplotlib", "seaborn"]
+
+
+class RunDirError(Exception):
+    """A run folder that cannot be read or written as asked."""
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_trial(run_dir: Path, trial_id: str, frame: pd.DataFrame) -> Path:
+    path = run_dir / "trials" / f"{trial_id}.parquet"
+    atomic_write_bytes(path, frame[COLUMNS].to_parquet(index=False))
+    return path
+
+
+def write_trial_error(run_dir: Path, trial_id: str, text: str) -> None:
+    atomic_write_bytes(run_dir / "trials" / f"{trial_id}.error", text.encode())
+
+
+def finished_trials(run_dir: Path) -> set[str]:
+    return {p.stem for p in (run_dir / "trials").glob("*.parquet")}
+
+
+def combine(run_dir: Path) -> pd.DataFrame:
+    """Gather the trial files into records.parquet and records.csv (sorted, so the order is stable)."""
+    files = sorted((run_dir / "trials").glob("*.parquet"))
+    if not files:
+        frame = pd.DataFrame(columns=COLUMNS)
+    else:
+        frame = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+        frame = frame.sort_values(["setting", "method", "seed", "phase", "episode"], kind="stable")
+        frame = frame.reset_index(drop=True)
+    atomic_write_bytes(run_dir / "records.parquet", frame.to_parquet(index=False))
+    atomic_write_bytes(run_dir / "records.csv", frame.to_csv(index=False).encode())
+    return frame
+
+
+def read_records(run_dir: Path) -> pd.DataFrame:
+    path = run_dir / "records.parquet"
+    if not path.exists():
+        raise RunDirError(f"{run_dir}: no records.parquet (not a finished run folder)")
+    try:
+        return pd.read_parquet(path)
+    except Exception as exc:  # pyarrow raises several types for damaged files
+        raise RunDirError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from None
+
+
+def read_manifest(run_dir: Path) -> dict:
+    path = run_dir / "manifest.json"
+    if not path.exists():
+        raise RunDirError(f"{run_dir}: no manifest.json (not a run folder)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise RunDirError(f"{path}: not valid JSON ({exc})") from None
+
+
+def write_manifest(run_dir: Path, manifest: dict) -> None:
+    atomic_write_bytes(run_dir / "manifest.json", json.dumps(manifest, indent=1, sort_keys=True, default=str).encode())
+
+
+def environment_info() -> dict:
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "python": platform.python_version(),
+        "packages": versions,
+        "git": git_info(),
+        "machine": {"platform": platform.platform(), "processor": platform.machine(), "cpus": os.cpu_count(),
+                    "node": platform.node()},
+    }
+
+
+def git_info() -> dict:
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--verify", "-q", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=5)
+        commit = head.stdout.strip() if head.returncode == 0 else ""
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit or None, "dirty": bool(dirty) if commit else None}

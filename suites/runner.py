@@ -1,0 +1,264 @@
+"""The Ray Tune runner: a suite -> trials (setting x method x seed) -> a run folder.
+
+The driver plans the trials, builds the shared artifacts once, then lets Ray Tune schedule one
+trial per CPU (one torch thread each) on a local Ray it starts, or on an existing cluster
+(``address``). Each trial writes its own records; the driver gathers them, writes the manifest and
+prints one progress line per finished trial instead of Ray's logs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from suites import results
+from suites.artifacts import build_demos, build_knowledge
+from suites.registry import Method, Setting, Suite, load_hyperparams, load_methods
+from suites.trial import make_spec, run_trial, trial_id
+
+DEFAULT_ROOT = Path("results") / "runs"
+STEPS_PER_SECOND = 20_000  # measured PPO throughput on one core of the 2-core machine, for estimates
+
+
+class RunError(Exception):
+    """A run that cannot start (bad arguments, unusable output folder, unreachable cluster)."""
+
+
+@dataclass(frozen=True)
+class PlannedTrial:
+    setting: Setting
+    method: Method
+    seed: int
+    episodes: int
+    ppo_params: dict
+
+    @property
+    def id(self) -> str:
+        return trial_id(self.setting.name, self.method.name, self.seed)
+
+
+@dataclass(frozen=True)
+class Plan:
+    suite: Suite
+    seeds: tuple[int, ...]
+    smoke: bool
+    trials: tuple[PlannedTrial, ...]
+
+    def describe(self) -> str:
+        """The trial grid and a cost estimate (upper bound: every episode at the step limit)."""
+        from suites.registry import load_tasks
+
+        tasks = load_tasks()
+        lines = [f"suite {self.suite.name}: {len(self.trials)} trials, seeds {list(self.seeds)}"
+                 + (" (smoke)" if self.smoke else "")]
+        max_steps = 0
+        for t in self.trials:
+            limit = tasks[t.setting.task].max_episode_steps
+            episodes = t.episodes if t.method.trains else t.method.eval_episodes
+            max_steps += episodes * limit
+            lines.append(f"  {t.id:<48} {t.method.learner:<9} {episodes:>6} episodes  <= {episodes * limit:>9,} steps")
+        hours = max_steps / STEPS_PER_SECOND / 3600
+        lines.append(f"at most {max_steps:,} env steps, about {hours * 60:.0f} CPU-minutes at "
+                     f"{STEPS_PER_SECOND:,} steps/s if every episode ran to its step limit")
+        return "\n".join(lines)
+
+
+def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, smoke: bool = False) -> Plan:
+    """Resolve the trial grid; learning trials first, so the slow ones start early."""
+    for name, value in (("seeds", seeds), ("episodes", episodes)):
+        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
+            raise RunError(f"--{name} must be a positive integer, got {value!r}")
+    methods = load_methods()
+    hyper = load_hyperparams()
+    n_seeds = seeds or (suite.smoke_seeds if smoke else suite.seeds)
+    trials = []
+    for setting in suite.settings:
+        budget = episodes or (min(suite.smoke_episodes, setting.episodes) if smoke else setting.episodes)
+        for name in suite.methods:
+            method = methods[name]
+            params = {**hyper.get(setting.task, {}), **method.params, **(suite.smoke_params if smoke else {})}
+            if not method.trains and smoke:
+                method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget))
+            for seed in range(n_seeds):
+                trials.append(PlannedTrial(setting, method, seed, budget, params))
+    trials.sort(key=lambda t: not t.method.trains)
+    return Plan(suite, tuple(range(n_seeds)), smoke, tuple(trials))
+
+
+def new_run_dir(suite: str, out: Path | None) -> Path:
+    if out is not None:
+        out = Path(out)
+        if out.exists() and not out.is_dir():
+            raise RunError(f"--out {out}: exists and is not a folder")
+        if out.exists() and any(out.iterdir()):
+            raise RunError(f"--out {out}: folder is not empty (it may hold another run); choose a new or empty folder")
+        return out.resolve()
+    root = DEFAULT_ROOT / suite
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir, n = root / stamp, 1
+    while run_dir.exists():
+        n += 1
+        run_dir = root / f"{stamp}-{n}"
+    return run_dir.resolve()
+
+
+def prepare_artifacts(the_plan: Plan, run_dir: Path, log=print) -> dict[tuple[str, str], Path | None]:
+    """Build the demonstrations and knowledge modules the trials need; key: (setting, method)."""
+    from suites.registry import load_tasks
+
+    tasks = load_tasks()
+    art_dir = run_dir / "artifacts"
+    art_dir.mkdir(parents=True, exist_ok=True)
+    paths: dict[tuple[str, str], Path | None] = {}
+    for t in the_plan.trials:
+        key = (t.setting.name, t.method.name)
+        if key in paths:
+            continue
+        paths[key] = None
+        if t.method.needs_knowledge:
+            task = tasks[t.setting.task]
+            demos = build_demos(task, t.setting.physics, art_dir, log=log)
+            paths[key] = build_knowledge(task, t.method, demos, art_dir, log=log)
+    return paths
+
+
+class _Progress:
+    """Ray Tune callback printing one line per finished trial, with an ETA."""
+
+    def __init__(self, total: int, log):
+        from ray import tune
+
+        class Callback(tune.Callback):
+            def on_trial_complete(cb, iteration, trials, trial, **info):
+                self.finished(trial, error=False)
+
+            def on_trial_error(cb, iteration, trials, trial, **info):
+                self.finished(trial, error=True)
+
+            def on_step_begin(cb, iteration, trials, **info):
+                self.heartbeat()
+
+        self.callback = Callback()
+        self.total, self.log = total, log
+        self.done = self.failed = 0
+        self.start = self.last_line = time.time()
+
+    def finished(self, trial, error: bool) -> None:
+        self.done += 1
+        spec = trial.config["spec"]
+        elapsed = time.time() - self.start
+        eta = elapsed / self.done * (self.total - self.done)
+        if error:
+            self.failed += 1
+            what = "FAILED (see trials/%s.error)" % spec["trial_id"]
+        else:
+            r = trial.last_result or {}
+            what = f"final return {r.get('final_return', float('nan')):7.1f}, {r.get('env_steps', 0):>8,} steps"
+        self.log(f"[{self.done:>3}/{self.total}] {spec['trial_id']:<44} {what} | "
+                 f"elapsed {_clock(elapsed)}, ETA {_clock(eta)}")
+        self.last_line = time.time()
+
+    def heartbeat(self) -> None:
+        if time.time() - self.last_line > 60:
+            self.log(f"      ... {self.done}/{self.total} trials finished, elapsed {_clock(time.time() - self.start)}")
+            self.last_line = time.time()
+
+
+def _clock(seconds: float) -> str:
+    seconds = int(seconds)
+    return f"{seconds // 60}:{seconds % 60:02d}"
+
+
+def _trainable(config: dict) -> None:
+    from ray import tune
+
+    tune.report(run_trial(config["spec"]))
+
+
+def start_ray(num_cpus: int | None, address: str | None) -> None:
+    import ray
+
+    os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # no token written to the home folder
+    quiet = {"log_to_driver": False, "logging_level": logging.ERROR, "include_dashboard": False}
+    if address:
+        try:
+            ray.init(address=address, **quiet)
+        except Exception as exc:  # ConnectionError, ValueError, RuntimeError depending on the failure
+            raise RunError(f"--address {address}: cannot connect to a Ray cluster ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    else:
+        ray.init(num_cpus=num_cpus or os.cpu_count(), _node_ip_address="127.0.0.1", **quiet)
+
+
+def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address: str | None = None,
+            log=print) -> tuple[Path, list[str]]:
+    """Run every trial of the plan; returns the run folder and the ids of failed trials."""
+    if num_cpus is not None and num_cpus < 1:
+        raise RunError(f"--num-cpus must be a positive integer, got {num_cpus}")
+    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no tensorboard/csv clutter
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
+    start = time.time()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    manifest = {
+        "suite": the_plan.suite.to_dict(),
+        "smoke": the_plan.smoke,
+        "seeds": list(the_plan.seeds),
+        "command": sys.argv,
+        "status": "running",
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        **results.environment_info(),
+    }
+    results.write_manifest(run_dir, manifest)
+    artifacts = prepare_artifacts(the_plan, run_dir, log=log)
+    specs = [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.ppo_params,
+                       artifacts[(t.setting.name, t.method.name)]) for t in the_plan.trials]
+    manifest["trials"] = {s["trial_id"]: {"method": s["method"], "setting": s["setting"], "seed": s["seed"],
+                                          "episodes": s["episodes"], "ppo_params": s["ppo_params"],
+                                          "knowledge": Path(s["knowledge_path"]).name if s["knowledge_path"] else None}
+                         for s in specs}
+    manifest["artifacts"] = sorted(p.name for p in (run_dir / "artifacts").iterdir())
+    results.write_manifest(run_dir, manifest)
+
+    start_ray(num_cpus, address)
+    import ray
+    from ray import tune
+
+    progress = _Progress(len(specs), log)
+    log(f"running {len(specs)} trials on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
+    try:
+        tuner = tune.Tuner(
+            tune.with_resources(_trainable, {"cpu": 1}),
+            param_space={"spec": tune.grid_search(specs)},
+            tune_config=tune.TuneConfig(reuse_actors=True,
+                                        trial_name_creator=lambda t: t.config["spec"]["trial_id"],
+                                        trial_dirname_creator=lambda t: t.config["spec"]["trial_id"]),
+            run_config=tune.RunConfig(storage_path=str(run_dir / "tune"), name="tune", verbose=0,
+                                      callbacks=[progress.callback]),
+        )
+        tuner.fit()
+    finally:
+        ray.shutdown()
+    frame = results.combine(run_dir)
+    done = results.finished_trials(run_dir)
+    failed = sorted(s["trial_id"] for s in specs if s["trial_id"] not in done)
+    manifest.update({
+        "status": "finished" if not failed else "finished with failures",
+        "failed_trials": failed,
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "wall_time_s": round(time.time() - start, 1),
+        "records": len(frame),
+        "demonstrations": {p.name: results_hash(p) for p in sorted((run_dir / "artifacts").glob("demos-*.npz"))},
+    })
+    results.write_manifest(run_dir, manifest)
+    return run_dir, failed
+
+
+def results_hash(path: Path) -> str:
+    from suites.demos import load
+
+    return load(path).meta["sha256"]

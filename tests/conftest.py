@@ -1,0 +1,18 @@
+import numpy as np
+import pytest
+
+from suites import demos as demo_files
+from suites.envs.cartpole import make_cartpole
+from suites.experts import load_expert
+
+
+@pytest.fixture(scope="session")
+def cartpole_demos():
+    """2000 pairs from the shipped PPO expert, as the suite collects them."""
+    policy, meta = load_expert("cartpole", "ppo")
+    return demo_files.collect(policy, make_cartpole(), 2000, 0, {"task": "cartpole", "expert": "ppo"})
+
+
+@pytest.fixture()
+def rng():
+    return np.random.default_rng(1234)
