@@ -92,7 +92,7 @@ def claims_checks(per_seed: pd.DataFrame) -> list[str]:
 
 
 def learning_figure(train: pd.DataFrame, evals: pd.DataFrame, methods: dict, title: str, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=120)
+    fig, ax = plt.subplots(figsize=(10, 4.6), dpi=120)
     colors = iter(PALETTE)
     for method, g in train.groupby("method", sort=False):
         curves = [metrics.moving_average(run.sort_values("episode")["true_return"].to_numpy(), SMOOTH)
@@ -111,7 +111,7 @@ def learning_figure(train: pd.DataFrame, evals: pd.DataFrame, methods: dict, tit
     ax.set_ylabel(f"Return ({SMOOTH}-episode moving average)")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right", framealpha=0.9)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     fig.savefig(path, metadata={"Software": None})
     plt.close(fig)

@@ -1,0 +1,75 @@
+"""The command line as a user meets it; the smoke run starts a real local Ray."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def cli(*args, cwd=None, timeout=600):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "suites", *args], cwd=cwd or ROOT, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_list():
+    out = cli("list")
+    assert out.returncode == 0, out.stderr
+    assert "normal:" in out.stdout and "rlbnk_switch" in out.stdout
+
+
+def test_dry_run_prints_the_grid_and_writes_nothing(tmp_path):
+    out = cli("run", "normal", "--dry-run", "--seeds", "2", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert "cartpole__rlbnk_switch__seed1" in out.stdout and "env steps" in out.stdout
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["run", "nosuch"], "unknown suite 'nosuch'; available: "),
+    (["run", "normal", "--seeds", "0"], "must be a positive integer"),
+    (["run", "normal", "--episodes", "1.5"], "must be a positive integer"),
+    (["report", "no/such/dir"], "no such run folder"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
+    out = cli(*args, cwd=tmp_path)
+    assert out.returncode == 2
+    assert needle in out.stderr
+    assert "Traceback" not in out.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_folder_holding_another_run_is_refused(tmp_path):
+    (tmp_path / "manifest.json").write_text("{}")
+    out = cli("run", "normal", "--smoke", "--out", str(tmp_path))
+    assert out.returncode == 2 and "not empty" in out.stderr
+
+
+@pytest.mark.slow
+def test_smoke_run_end_to_end(tmp_path):
+    run_dir = tmp_path / "run"
+    out = cli("run", "normal", "--smoke", "--num-cpus", "2", "--out", str(run_dir))
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "[  1/" in out.stdout and "ETA" in out.stdout  # progress lines, not Ray's logs
+    records = pd.read_parquet(run_dir / "records.parquet")
+    assert set(records["method"]) == {"ppo", "rlbnk_switch", "rlbnk_concat", "expert", "knowledge",
+                                      "rlbnk_switch_table2"}
+    assert len(pd.read_csv(run_dir / "records.csv")) == len(records)
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["status"] == "finished" and manifest["failed_trials"] == []
+    assert manifest["packages"]["torch"].startswith("2.13")
+    assert all(len(h) == 64 for h in manifest["demonstrations"].values())
+    report = (run_dir / "report" / "report.md").read_text()
+    assert "![cartpole](fig_cartpole.png)" in report and "NIW per threshold" in report
+    assert (run_dir / "report" / "fig_cartpole.png").stat().st_size > 10_000
+    # the report regenerates from the records alone, identically
+    first = report
+    again = cli("report", str(run_dir))
+    assert again.returncode == 0, again.stderr
+    assert (run_dir / "report" / "report.md").read_text() == first
