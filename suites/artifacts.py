@@ -65,7 +65,7 @@ def build_knowledge(task: Task, method: Method, demos_path: Path, out_dir: Path,
     path = out_dir / f"knowledge-{key}.json"
     if path.exists():
         return path
-    table = niw_search(_features(task, demos.obs), demos.actions, task.niw_grid, list(task.features), task.n_actions,
+    table = niw_search(_features(task, demos.obs), task.physical_rank(demos.actions), task.niw_grid, list(task.features), task.n_actions,
                        dict(zip(task.features, task.feature_labels)))
     chosen = table.thresholds if method.thresholds == "niw" else task.paper_thresholds
     abstraction = _abstraction(task, [chosen[f] for f in task.features])

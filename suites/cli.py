@@ -64,8 +64,7 @@ def cmd_list() -> int:
         settings = ", ".join(f"{s.name} ({s.episodes} ep.)" for s in suite.settings)
         print(f"{name}: {suite.description}")
         print(f"    settings: {settings}")
-        print(f"    methods:  {', '.join(suite.methods)}; seeds: {suite.seeds}; "
-              f"trials: {len(suite.settings) * len(suite.methods) * suite.seeds}")
+        print(f"    methods:  {', '.join(suite.methods)}; seeds: {suite.seeds}; trials: {suite.n_trials}")
     print("methods:")
     for m in methods.values():
         print(f"    {m.name:<22} {m.description}")

@@ -23,11 +23,21 @@ HERE = Path(__file__).parent
 DEFS_DIR = HERE / "defs"
 CONFIG_DIR = HERE / "config"
 
-LEARNERS = ("ppo", "expert", "knowledge")
+# learner -> the config dataclass its `params` are checked against ("module:Class")
+LEARNER_CONFIGS = {
+    "ppo": "baselines.ppo:PPOConfig",
+    "ppo_finetune": "baselines.ppo:PPOConfig",
+    "dqfd": "baselines.dqfd:DQfDConfig",
+    "bc": "baselines.bc:BCConfig",
+    "expert": None,
+    "knowledge": None,
+}
+LEARNERS = tuple(LEARNER_CONFIGS)
+TRAINING_LEARNERS = ("ppo", "ppo_finetune", "dqfd")  # learning curves; the others are flat lines
 GUIDES = ("none", "switch", "concat")
 ESTIMATORS = ("mle", "bdeu")
 THRESHOLD_SOURCES = ("niw", "paper")
-ENVS = ("cartpole",)
+ENVS = ("cartpole", "catcher", "flappybird")
 
 
 class DefinitionError(Exception):
@@ -106,11 +116,23 @@ class Task:
     paper_thresholds: dict
     projection: tuple | None = None
     offset: tuple | None = None
+    env_kwargs: dict = field(default_factory=dict)
+    action_order: tuple[int, ...] | None = None  # actions listed left to right, when not 0..n-1
+
+    def physical_rank(self, actions):
+        """Action indices -> their rank in the physical order (the NIW distance needs that order)."""
+        import numpy as np
+
+        if self.action_order is None:
+            return np.asarray(actions)
+        rank = np.empty(self.n_actions, dtype=np.int64)
+        rank[list(self.action_order)] = np.arange(self.n_actions)
+        return rank[np.asarray(actions)]
 
 
 TASK_FIELDS = ("env", "physics", "obs_dim", "n_actions", "action_names", "expert", "demo_pairs", "solved_return",
                "max_episode_steps", "features", "feature_labels", "niw_grid", "paper_thresholds", "projection",
-               "offset")
+               "offset", "env_kwargs", "action_order")
 
 
 def load_tasks(path: Path = CONFIG_DIR / "tasks.toml") -> dict[str, Task]:
@@ -133,6 +155,9 @@ def load_tasks(path: Path = CONFIG_DIR / "tasks.toml") -> dict[str, Task]:
             f.fail(f"{name}.action_names", f"must list {n_actions} names")
         projection = f.get("projection", list, None)
         offset = f.get("offset", list, None)
+        order = f.get("action_order", list, None)
+        if order is not None and sorted(order) != list(range(n_actions)):
+            f.fail(f"{name}.action_order", f"must be a permutation of 0..{n_actions - 1}")
         tasks[name] = Task(
             name=name,
             env=f.get("env", str, choices=ENVS),
@@ -150,6 +175,8 @@ def load_tasks(path: Path = CONFIG_DIR / "tasks.toml") -> dict[str, Task]:
             paper_thresholds={k: float(v) for k, v in paper.items()},
             projection=None if projection is None else tuple(tuple(r) for r in projection),
             offset=None if offset is None else tuple(offset),
+            env_kwargs=f.get("env_kwargs", dict, {}),
+            action_order=None if order is None else tuple(order),
         )
     return tasks
 
@@ -166,6 +193,7 @@ class Method:
     thresholds: str = "niw"
     params: dict = field(default_factory=dict)
     eval_episodes: int = 100
+    pretrain_episodes: int = 0
     description: str = ""
 
     @property
@@ -173,26 +201,45 @@ class Method:
         return self.guide != "none" or self.learner == "knowledge"
 
     @property
+    def needs_demos(self) -> bool:
+        return self.needs_knowledge or self.learner in ("dqfd", "bc")
+
+    @property
     def trains(self) -> bool:
-        return self.learner == "ppo"
+        return self.learner in TRAINING_LEARNERS
 
 
-METHOD_FIELDS = ("learner", "label", "guide", "threshold", "knowledge", "params", "eval_episodes", "description")
-PPO_FIELDS = tuple(f.name for f in dataclasses.fields(PPOConfig))
+METHOD_FIELDS = ("learner", "label", "guide", "threshold", "knowledge", "params", "eval_episodes",
+                 "pretrain_episodes", "description")
+
+
+def config_class(learner: str):
+    """The config dataclass of a learner (imported on demand: DQfD and BC pull in more code)."""
+    import importlib
+
+    module, name = LEARNER_CONFIGS[learner].split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _check_params(path: Path, where: str, params: dict, learner: str = "ppo") -> dict:
+    """Hyperparameters must be fields of the learner's config, of the default's type."""
+    if LEARNER_CONFIGS.get(learner) is None:
+        if params:
+            raise DefinitionError(f"{path}: field '{where}': the {learner} learner takes no params")
+        return {}
+    cls = config_class(learner)
+    defaults = cls()
+    f = _Fields(path, where, params, tuple(x.name for x in dataclasses.fields(cls)))
+    out = {key: f.get(key, type(getattr(defaults, key))) for key in params}
+    try:
+        cls(**out)
+    except (ValueError, TypeError) as exc:
+        raise DefinitionError(f"{path}: field '{where}': {exc}") from None
+    return out
 
 
 def _check_ppo_params(path: Path, where: str, params: dict) -> dict:
-    f = _Fields(path, where, params, PPO_FIELDS)
-    defaults = PPOConfig()
-    out = {}
-    for key in params:
-        default = getattr(defaults, key)
-        out[key] = f.get(key, type(default))
-    try:
-        PPOConfig(**out)
-    except ValueError as exc:
-        raise DefinitionError(f"{path}: field '{where}': {exc}") from None
-    return out
+    return _check_params(path, where, params, "ppo")
 
 
 def load_methods(path: Path = CONFIG_DIR / "methods.toml") -> dict[str, Method]:
@@ -210,29 +257,53 @@ def load_methods(path: Path = CONFIG_DIR / "methods.toml") -> dict[str, Method]:
             threshold=f.get("threshold", float, 0.8, minimum=0.0),
             estimator=knowledge.get("estimator", str, "mle", choices=ESTIMATORS),
             thresholds=knowledge.get("thresholds", str, "niw", choices=THRESHOLD_SOURCES),
-            params=_check_ppo_params(path, f"{name}.params", f.get("params", dict, {})),
+            params=_check_params(path, f"{name}.params", f.get("params", dict, {}), learner),
             eval_episodes=f.get("eval_episodes", int, 100, minimum=1),
+            pretrain_episodes=f.get("pretrain_episodes", int, 0, minimum=0),
             description=f.get("description", str, ""),
         )
         if learner != "ppo" and methods[name].guide != "none":
             f.fail(f"{name}.guide", "only the ppo learner takes a guide")
+        if (learner == "ppo_finetune") != (methods[name].pretrain_episodes > 0):
+            f.fail(f"{name}.pretrain_episodes", "a positive count is needed by, and only by, ppo_finetune")
     return methods
 
 
-def load_hyperparams(path: Path = CONFIG_DIR / "hyperparams" / "ppo.toml") -> dict[str, dict]:
-    """PPO hyperparameters keyed by task (rl-zoo style)."""
+def load_hyperparams(learner: str = "ppo") -> dict[str, dict]:
+    """A learner's hyperparameters keyed by task (rl-zoo style): config/hyperparams/<learner>.toml."""
+    family = "ppo" if learner == "ppo_finetune" else learner
+    path = CONFIG_DIR / "hyperparams" / f"{family}.toml"
+    if LEARNER_CONFIGS.get(family) is None or not path.exists():
+        return {}
     data = _read(path)
-    return {task: _check_ppo_params(path, task, table) for task, table in data.items()}
+    return {task: _check_params(path, task, table, family) for task, table in data.items()}
 
 
 # ---------------------------------------------------------------------------------------------- suites
 @dataclass(frozen=True)
 class Setting:
+    """One experimental condition: a task, the MDP the agent learns in, and how it is measured.
+
+    ``physics`` is the MDP the agent learns and is evaluated in; ``source_physics`` is where the
+    demonstrations (and PPO-finetune's pre-training) come from: equal except in generalization.
+    """
+
     name: str
     task: str
     episodes: int
+    methods: tuple[str, ...]
     physics: dict = field(default_factory=dict)
+    source_physics: dict = field(default_factory=dict)
     figure: str = ""
+    sparse_T: int | None = None  # sparse reward: the sum of the last T rewards every T steps
+    sparse_flush: bool = False  # deliver the partial window at episode end (not the paper's wording)
+    noise: tuple[float, ...] = ()  # Phi values: trained without noise, evaluated with o = s + zeta
+    noise_rollouts: int = 500
+    suite: str = ""  # the suite file that defined it (differs from the run's suite in `all`)
+
+    def noise_setting(self, phi: float) -> str:
+        """The setting name of the evaluation rows at one noise level."""
+        return f"{self.name}_phi{phi:.2f}"
 
 
 @dataclass(frozen=True)
@@ -241,11 +312,22 @@ class Suite:
     path: Path
     description: str
     seeds: int
-    methods: tuple[str, ...]
     settings: tuple[Setting, ...]
     smoke_seeds: int
     smoke_episodes: int
     smoke_params: dict
+    smoke_noise_rollouts: int = 20
+
+    @property
+    def methods(self) -> tuple[str, ...]:
+        seen: dict[str, None] = {}
+        for s in self.settings:
+            seen.update(dict.fromkeys(s.methods))
+        return tuple(seen)
+
+    @property
+    def n_trials(self) -> int:
+        return self.seeds * sum(len(s.methods) for s in self.settings)
 
     def to_dict(self) -> dict:
         out = dataclasses.asdict(self)
@@ -253,9 +335,9 @@ class Suite:
         return out
 
 
-SUITE_FIELDS = ("description", "seeds", "methods", "settings", "smoke")
-SETTING_FIELDS = ("name", "task", "episodes", "physics", "figure")
-SMOKE_FIELDS = ("seeds", "episodes", "params")
+SUITE_FIELDS = ("description", "seeds", "methods", "settings", "smoke", "include")
+SETTING_FIELDS = ("name", "task", "episodes", "physics", "source_physics", "figure", "methods", "reward", "noise")
+SMOKE_FIELDS = ("seeds", "episodes", "params", "noise_rollouts")
 PHYSICS_FIELDS = ("pole_length", "cart_mass")
 
 
@@ -263,8 +345,64 @@ def list_suites() -> list[str]:
     return sorted(p.stem for p in DEFS_DIR.glob("*.toml"))
 
 
+def _physics(path: Path, where: str, table: Any, task: Task) -> dict:
+    p = _Fields(path, where, table, PHYSICS_FIELDS if task.env == "cartpole" else ())
+    return {**task.physics, **{k: p.get(k, float, minimum=1e-6) for k in table}}
+
+
+def _method_list(f: _Fields, key: str, names: Any, methods: dict) -> tuple[str, ...]:
+    if not isinstance(names, list) or not names:
+        f.fail(f.name(key), "must be a non-empty list of method names")
+    for i, m in enumerate(names):
+        if m not in methods:
+            f.fail(f"{f.name(key)}[{i}]", f"unknown method {m!r}; allowed: {', '.join(methods)}")
+    if len(set(names)) != len(names):
+        f.fail(f.name(key), "lists a method twice")
+    return tuple(names)
+
+
+def _setting(path: Path, i: int, table: Any, suite_methods: tuple | None, tasks: dict, methods: dict,
+             suite_name: str) -> Setting:
+    s = _Fields(path, f"settings[{i}]", table, SETTING_FIELDS)
+    task = tasks[s.get("task", str, choices=tuple(tasks))]
+    physics = _physics(path, f"settings[{i}].physics", s.get("physics", dict, {}), task)
+    source = _physics(path, f"settings[{i}].source_physics", s.get("source_physics", dict, {}), task)
+    if "methods" in table:
+        names = _method_list(s, "methods", table["methods"], methods)
+    elif suite_methods:
+        names = suite_methods
+    else:
+        s.fail(f"settings[{i}].methods", "required (the suite lists no default methods)")
+    reward = _Fields(path, f"settings[{i}].reward", s.get("reward", dict, {}), ("sparse_T", "flush"))
+    noise = _Fields(path, f"settings[{i}].noise", s.get("noise", dict, {}), ("phi", "rollouts"))
+    phis = noise.get("phi", list, [])
+    for j, phi in enumerate(phis):
+        if isinstance(phi, bool) or not isinstance(phi, (int, float)) or phi < 0:
+            noise.fail(f"settings[{i}].noise.phi[{j}]", f"must be a number >= 0, got {phi!r}")
+    if phis and task.env != "cartpole":
+        noise.fail(f"settings[{i}].noise", "the batched noise evaluation supports the cartpole task only")
+    return Setting(
+        name=s.get("name", str),
+        task=task.name,
+        episodes=s.get("episodes", int, minimum=1),
+        methods=names,
+        physics=physics,
+        source_physics=source if "source_physics" in table else physics,
+        figure=s.get("figure", str, ""),
+        sparse_T=reward.get("sparse_T", int, None, minimum=1),
+        sparse_flush=reward.get("flush", bool, False),
+        noise=tuple(float(p) for p in phis),
+        noise_rollouts=noise.get("rollouts", int, 500, minimum=1),
+        suite=suite_name,
+    )
+
+
 def load_suite(name: str, path: Path | None = None) -> Suite:
-    """Load and validate a suite; unknown names list the suites that exist."""
+    """Load and validate a suite; unknown names list the suites that exist.
+
+    A suite either lists its own ``settings`` or ``include``s other suites (``all``), whose
+    settings keep their own methods and budgets.
+    """
     if path is None:
         if name not in list_suites():
             raise DefinitionError(f"unknown suite {name!r}; available: {', '.join(list_suites())}")
@@ -272,30 +410,22 @@ def load_suite(name: str, path: Path | None = None) -> Suite:
     data = _read(path)
     tasks, methods = load_tasks(), load_methods()
     f = _Fields(path, "", data, SUITE_FIELDS)
-    method_names = f.get("methods", list)
-    for i, m in enumerate(method_names):
-        if m not in methods:
-            f.fail(f"methods[{i}]", f"unknown method {m!r}; allowed: {', '.join(methods)}")
-    if len(set(method_names)) != len(method_names):
-        f.fail("methods", "lists a method twice")
-    raw_settings = f.get("settings", list)
-    if not raw_settings:
-        f.fail("settings", "at least one setting is needed")
-    settings = []
-    for i, table in enumerate(raw_settings):
-        s = _Fields(path, f"settings[{i}]", table, SETTING_FIELDS)
-        task = s.get("task", str, choices=tuple(tasks))
-        physics = s.get("physics", dict, {})
-        p = _Fields(path, f"settings[{i}].physics", physics, PHYSICS_FIELDS)
-        physics = {k: p.get(k, float, minimum=1e-6) for k in physics}
-        settings.append(Setting(
-            name=s.get("name", str),
-            task=task,
-            episodes=s.get("episodes", int, minimum=1),
-            physics={**tasks[task].physics, **physics},
-            figure=s.get("figure", str, ""),
-        ))
-    names = [s.name for s in settings]
+    suite_methods = _method_list(f, "methods", data["methods"], methods) if "methods" in data else None
+    settings: list[Setting] = []
+    if "include" in data:
+        if "settings" in data:
+            f.fail("include", "a suite has either settings or include, not both")
+        for j, other in enumerate(f.get("include", list)):
+            if other not in list_suites() or other == path.stem:
+                f.fail(f"include[{j}]", f"unknown suite {other!r}; allowed: "
+                       + ", ".join(n for n in list_suites() if n != path.stem))
+            settings.extend(load_suite(other).settings)
+    else:
+        raw = f.get("settings", list)
+        if not raw:
+            f.fail("settings", "at least one setting is needed")
+        settings = [_setting(path, i, t, suite_methods, tasks, methods, path.stem) for i, t in enumerate(raw)]
+    names = [s.name for s in settings] + [s.noise_setting(p) for s in settings for p in s.noise]
     if len(set(names)) != len(names):
         f.fail("settings", f"setting names must be unique, got {names}")
     smoke = _Fields(path, "smoke", f.get("smoke", dict, {}), SMOKE_FIELDS)
@@ -304,9 +434,9 @@ def load_suite(name: str, path: Path | None = None) -> Suite:
         path=path,
         description=f.get("description", str, ""),
         seeds=f.get("seeds", int, 5, minimum=1),
-        methods=tuple(method_names),
         settings=tuple(settings),
         smoke_seeds=smoke.get("seeds", int, 1, minimum=1),
         smoke_episodes=smoke.get("episodes", int, 20, minimum=1),
         smoke_params=_check_ppo_params(path, "smoke.params", smoke.get("params", dict, {})),
+        smoke_noise_rollouts=smoke.get("noise_rollouts", int, 20, minimum=1),
     )

@@ -91,9 +91,14 @@ def claims_checks(per_seed: pd.DataFrame) -> list[str]:
     return out
 
 
-def learning_figure(train: pd.DataFrame, evals: pd.DataFrame, methods: dict, title: str, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(10, 4.6), dpi=120)
-    colors = iter(PALETTE)
+def method_colors(names) -> dict[str, str]:
+    """One colour per method, the same in every panel of a run's figures."""
+    return {name: PALETTE[i % len(PALETTE)] for i, name in enumerate(names)}
+
+
+def draw_learning_curves(ax, train: pd.DataFrame, evals: pd.DataFrame, methods: dict, colors: dict,
+                         title: str) -> None:
+    """Mean over seeds of each method's moving-average return, with a +-1 std band; flat lines for fixed policies."""
     for method, g in train.groupby("method", sort=False):
         curves = [metrics.moving_average(run.sort_values("episode")["true_return"].to_numpy(), SMOOTH)
                   for _, run in g.groupby("seed")]
@@ -101,20 +106,69 @@ def learning_figure(train: pd.DataFrame, evals: pd.DataFrame, methods: dict, tit
         stack = np.stack([c[:length] for c in curves])
         mean, std = stack.mean(axis=0), stack.std(axis=0)
         x = np.arange(1, length + 1)
-        color = next(colors)
-        ax.plot(x, mean, color=color, lw=1.6, label=f"{_label(methods, method)} (n={len(curves)})")
-        ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.18, lw=0)
+        ax.plot(x, mean, color=colors[method], lw=1.5, label=f"{_label(methods, method)} (n={len(curves)})")
+        ax.fill_between(x, mean - std, mean + std, color=colors[method], alpha=0.18, lw=0)
     for method, g in evals.groupby("method", sort=False):
-        ax.axhline(g["true_return"].mean(), color=next(colors), ls="--", lw=1.4,
+        ax.axhline(g["true_return"].mean(), color=colors[method], ls="--", lw=1.3,
                    label=f"{_label(methods, method)} (mean of {len(g)} episodes)")
     ax.set_xlabel("Episode")
     ax.set_ylabel(f"Return ({SMOOTH}-episode moving average)")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    fig.tight_layout()
-    fig.savefig(path, metadata={"Software": None})
+
+
+def draw_noise(ax, evals: pd.DataFrame, setting: dict, methods: dict, colors: dict) -> None:
+    """Figure 10: return vs Phi, mean +- std over all rollouts (of every seed) per method."""
+    phis = setting["noise"]
+    names = [f"{setting['name']}_phi{phi:.2f}" for phi in phis]
+    sub = evals[evals["setting"].isin(names)]
+    for method, g in sub.groupby("method", sort=False):
+        stats = g.groupby("setting")["true_return"].agg(["mean", "std"]).reindex(names)
+        ax.errorbar(phis, stats["mean"], yerr=stats["std"], color=colors[method], marker="o", capsize=3, lw=1.5,
+                    label=f"{_label(methods, method)} ({g['seed'].nunique()} seeds x "
+                          f"{len(g) // max(g['seed'].nunique() * len(phis), 1)} rollouts)")
+    ax.set_xlabel("Disturbance strength Phi (max |zeta_i|)")
+    ax.set_ylabel("Return per rollout (mean ± std)")
+    ax.set_title(f"{setting['name']}: {setting.get('figure') or 'noise'} analogue", fontsize=10)
+    ax.grid(alpha=0.3)
+
+
+def save_figure(fig, out: Path, stem: str) -> list[str]:
+    """PNG and PDF, without timestamps, so the same records give the same files."""
+    fig.savefig(out / f"{stem}.png", metadata={"Software": None})
+    fig.savefig(out / f"{stem}.pdf", metadata={"Creator": None, "Producer": None, "CreationDate": None})
     plt.close(fig)
+    return [f"{stem}.png", f"{stem}.pdf"]
+
+
+def group_figure(group: str, settings: list[dict], records: pd.DataFrame, methods: dict, colors: dict,
+                 out: Path) -> str:
+    """One figure per suite of origin, one panel per setting (Figure 7, 8 or 9), or Figure 10."""
+    noise = [s for s in settings if s.get("noise")]
+    panels = [("noise", s) for s in noise] + [("curves", s) for s in settings if not s.get("noise")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(max(5.4 * len(panels), 8.0), 5.0), dpi=110, squeeze=False)
+    for ax, (kind, setting) in zip(axes[0], panels):
+        sub = records[records["setting"].str.startswith(setting["name"])] if kind == "noise" else \
+            records[records["setting"] == setting["name"]]
+        if kind == "noise":
+            draw_noise(ax, sub[sub["phase"] == "eval"], setting, methods, colors)
+        else:
+            title = f"{setting['name']}: {setting.get('figure') or 'learning curves'}"
+            draw_learning_curves(ax, sub[sub["phase"] == "train"], sub[sub["phase"] == "eval"], methods, colors,
+                                 title)
+    handles: dict[str, object] = {}
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab.rsplit(" (", 1)[0] if len(panels) > 1 else lab, h)  # drop per-panel counts
+    rows = -(-len(handles) // 3)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(3, len(handles)),
+               fontsize=8, frameon=False)
+    fig.suptitle(f"{group}: mean ± std over seeds" if not noise else f"{group}: mean ± std over rollouts",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0.045 * rows + 0.02, 1, 0.97))
+    stem = f"fig_{group}"
+    save_figure(fig, out, stem)
+    return f"{stem}.png"
 
 
 def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict) -> list[str]:
@@ -152,6 +206,18 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
     return lines
 
 
+def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
+    phis = setting["noise"]
+    lines = ["| method | " + " | ".join(f"Phi = {p:.2f}" for p in phis) + " |", "|---|" + "---|" * len(phis)]
+    for method, g in evals.groupby("method", sort=False):
+        cells = []
+        for phi in phis:
+            r = g[g["setting"] == f"{setting['name']}_phi{phi:.2f}"]["true_return"]
+            cells.append(f"{r.mean():.1f} ± {r.std(ddof=0):.1f}" if len(r) else "-")
+        lines.append(f"| {_label(methods, method)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def make_report(run_dir: Path, log=print) -> Path:
     run_dir = Path(run_dir)
     records = read_records(run_dir)
@@ -160,6 +226,7 @@ def make_report(run_dir: Path, log=print) -> Path:
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
     suite = manifest["suite"]
+    colors = method_colors(dict.fromkeys(m for s in suite["settings"] for m in s["methods"]))
     lines = [
         f"# Report: suite `{suite['name']}`" + (" (smoke)" if manifest.get("smoke") else ""),
         "",
@@ -170,35 +237,61 @@ def make_report(run_dir: Path, log=print) -> Path:
         + f". Run status: {manifest.get('status')}; wall time {manifest.get('wall_time_s')} s on "
         f"{manifest.get('machine', {}).get('cpus')} CPUs.",
         "",
+        f"Curves are {SMOOTH}-episode moving averages of the true return; jump-start = mean of the first "
+        f"{JUMP_START_EPISODES} episodes, final = mean of the last {FINAL_EPISODES}; values are mean ± std "
+        "over seeds.",
+        "",
     ]
     if manifest.get("failed_trials"):
         lines += [f"**Failed trials:** {', '.join(manifest['failed_trials'])}", ""]
-    all_metrics = []
+    groups: dict[str, list[dict]] = {}
     for setting in suite["settings"]:
-        name = setting["name"]
-        task = tasks[setting["task"]]
-        sub = records[records["setting"] == name]
-        train, evals = sub[sub["phase"] == "train"], sub[sub["phase"] == "eval"]
-        figure = f"fig_{name}.png"
-        title = f"{name}: {setting.get('figure') or 'learning curves'} analogue, mean ± std over seeds"
-        learning_figure(train, evals, methods, title, out / figure)
-        per_seed = per_seed_metrics(train, task.solved_return)
-        per_seed.insert(0, "setting", name)
-        all_metrics.append(per_seed)
-        lines += [f"## Setting `{name}` ({setting.get('figure', '')})", "", f"![{name}]({figure})", "",
-                  summary_table(per_seed, evals, methods, task.solved_return), ""]
-        checks = claims_checks(per_seed)
-        if checks:
-            lines += ["Checks:", ""] + [f"- {c}" for c in checks] + [""]
-        if not per_seed.empty:
-            wide = per_seed.pivot(index="seed", columns="method", values="jump_start")
-            lines += ["Jump-start per seed:", "", markdown_table(wide), ""]
-        lines += knowledge_section(run_dir, manifest, name, methods)
+        groups.setdefault(setting.get("suite") or suite["name"], []).append(setting)
+    all_metrics = []
+    for group, settings in groups.items():
+        figure = group_figure(group, settings, records, methods, colors, out)
+        lines += [f"## {group}", "", f"![{group}]({figure})", ""]
+        for setting in settings:
+            name = setting["name"]
+            task = tasks[setting["task"]]
+            sub = records[records["setting"] == name]
+            train, evals = sub[sub["phase"] == "train"], sub[sub["phase"] == "eval"]
+            per_seed = per_seed_metrics(train, task.solved_return)
+            per_seed.insert(0, "setting", name)
+            all_metrics.append(per_seed)
+            lines += [f"### Setting `{name}` ({setting.get('figure', '')})", "", describe_setting(setting), "",
+                      summary_table(per_seed, evals, methods, task.solved_return), ""]
+            if setting.get("noise"):
+                noisy = records[records["setting"].str.startswith(f"{name}_phi") & (records["phase"] == "eval")]
+                lines += [f"Return under observation noise ({setting['noise_rollouts']} rollouts per trained "
+                          "policy and Phi; mean ± std over all rollouts of all seeds):", "",
+                          noise_table(noisy, setting, methods), ""]
+            checks = claims_checks(per_seed)
+            if checks:
+                lines += ["Checks:", ""] + [f"- {c}" for c in checks] + [""]
+            if not per_seed.empty:
+                wide = per_seed.pivot(index="seed", columns="method", values="jump_start")
+                lines += ["Jump-start per seed:", "", markdown_table(wide), ""]
+            lines += knowledge_section(run_dir, manifest, name, methods)
     table = pd.concat(all_metrics, ignore_index=True) if all_metrics else pd.DataFrame()
     table.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     log(f"report: {out / 'report.md'}")
     return out / "report.md"
+
+
+def describe_setting(setting: dict) -> str:
+    parts = [f"Task {setting['task']}, {setting['episodes']} episodes per learning trial"]
+    if setting.get("source_physics") != setting.get("physics"):
+        parts.append(f"demonstrations and pre-training in {setting['source_physics']}, "
+                     f"learning and evaluation in {setting['physics']}")
+    elif setting.get("physics"):
+        parts.append(f"physics {setting['physics']}")
+    if setting.get("sparse_T"):
+        parts.append(f"sparse reward every {setting['sparse_T']} steps"
+                     + (" (partial window flushed at episode end)" if setting.get("sparse_flush") else
+                        " (partial window at episode end dropped)") + "; curves show the true return")
+    return "; ".join(parts) + "."
 
 
 def markdown_table(frame: pd.DataFrame, digits: int = 1) -> str:

@@ -35,7 +35,7 @@ class PlannedTrial:
     method: Method
     seed: int
     episodes: int
-    ppo_params: dict
+    params: dict
 
     @property
     def id(self) -> str:
@@ -60,8 +60,9 @@ class Plan:
         for t in self.trials:
             limit = tasks[t.setting.task].max_episode_steps
             episodes = t.episodes if t.method.trains else t.method.eval_episodes
+            episodes += t.method.pretrain_episodes + len(t.setting.noise) * t.setting.noise_rollouts
             max_steps += episodes * limit
-            lines.append(f"  {t.id:<48} {t.method.learner:<9} {episodes:>6} episodes  <= {episodes * limit:>9,} steps")
+            lines.append(f"  {t.id:<48} {t.method.learner:<12} {episodes:>6} episodes  <= {episodes * limit:>10,} steps")
         hours = max_steps / STEPS_PER_SECOND / 3600
         lines.append(f"at most {max_steps:,} env steps, about {hours * 60:.0f} CPU-minutes at "
                      f"{STEPS_PER_SECOND:,} steps/s if every episode ran to its step limit")
@@ -74,16 +75,21 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
         if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
             raise RunError(f"--{name} must be a positive integer, got {value!r}")
     methods = load_methods()
-    hyper = load_hyperparams()
     n_seeds = seeds or (suite.smoke_seeds if smoke else suite.seeds)
     trials = []
     for setting in suite.settings:
         budget = episodes or (min(suite.smoke_episodes, setting.episodes) if smoke else setting.episodes)
-        for name in suite.methods:
+        if smoke:
+            setting = dataclasses.replace(setting, noise_rollouts=min(setting.noise_rollouts,
+                                                                      suite.smoke_noise_rollouts))
+        for name in setting.methods:
             method = methods[name]
-            params = {**hyper.get(setting.task, {}), **method.params, **(suite.smoke_params if smoke else {})}
-            if not method.trains and smoke:
-                method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget))
+            params = {**load_hyperparams(method.learner).get(setting.task, {}), **method.params}
+            if smoke and method.learner in ("ppo", "ppo_finetune"):
+                params.update(suite.smoke_params)
+            if smoke:
+                method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget),
+                                             pretrain_episodes=min(method.pretrain_episodes, budget))
             for seed in range(n_seeds):
                 trials.append(PlannedTrial(setting, method, seed, budget, params))
     trials.sort(key=lambda t: not t.method.trains)
@@ -107,23 +113,30 @@ def new_run_dir(suite: str, out: Path | None) -> Path:
     return run_dir.resolve()
 
 
-def prepare_artifacts(the_plan: Plan, run_dir: Path, log=print) -> dict[tuple[str, str], Path | None]:
-    """Build the demonstrations and knowledge modules the trials need; key: (setting, method)."""
+def prepare_artifacts(the_plan: Plan, run_dir: Path, log=print) -> dict[tuple[str, str], tuple]:
+    """Build the demonstrations and knowledge modules the trials need.
+
+    Returns {(setting, method): (demos path or None, knowledge path or None)}; demonstrations come
+    from the setting's source MDP, so a generalization setting's knowledge is never refitted in
+    the target MDP.
+    """
     from suites.registry import load_tasks
 
     tasks = load_tasks()
     art_dir = run_dir / "artifacts"
     art_dir.mkdir(parents=True, exist_ok=True)
-    paths: dict[tuple[str, str], Path | None] = {}
+    paths: dict[tuple[str, str], tuple] = {}
     for t in the_plan.trials:
         key = (t.setting.name, t.method.name)
         if key in paths:
             continue
-        paths[key] = None
-        if t.method.needs_knowledge:
+        demos = knowledge = None
+        if t.method.needs_demos:
             task = tasks[t.setting.task]
-            demos = build_demos(task, t.setting.physics, art_dir, log=log)
-            paths[key] = build_knowledge(task, t.method, demos, art_dir, log=log)
+            demos = build_demos(task, t.setting.source_physics, art_dir, log=log)
+            if t.method.needs_knowledge:
+                knowledge = build_knowledge(task, t.method, demos, art_dir, log=log)
+        paths[key] = (demos, knowledge)
     return paths
 
 
@@ -215,10 +228,11 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
     }
     results.write_manifest(run_dir, manifest)
     artifacts = prepare_artifacts(the_plan, run_dir, log=log)
-    specs = [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.ppo_params,
-                       artifacts[(t.setting.name, t.method.name)]) for t in the_plan.trials]
+    specs = [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.params,
+                       *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts)
+             for t in the_plan.trials]
     manifest["trials"] = {s["trial_id"]: {"method": s["method"], "setting": s["setting"], "seed": s["seed"],
-                                          "episodes": s["episodes"], "ppo_params": s["ppo_params"],
+                                          "episodes": s["episodes"], "params": s["params"],
                                           "knowledge": Path(s["knowledge_path"]).name if s["knowledge_path"] else None}
                          for s in specs}
     manifest["artifacts"] = sorted(p.name for p in (run_dir / "artifacts").iterdir())

@@ -2,12 +2,21 @@
 
 The trial writes its own records (Ray Tune's result files reach the storage folder late, so a
 crashed driver could lose them); the runner only schedules trials and gathers these files.
+
+Per setting: the agent learns in ``physics`` (with the sparse-reward wrapper when ``sparse_T`` is
+set); demonstrations and PPO-finetune's pre-training come from ``source_physics``; a noise setting
+then evaluates the trained policy with ``noise_rollouts`` rollouts per Phi, as evaluation rows
+whose setting is ``<name>_phi<Phi>``.
 """
 
 from __future__ import annotations
 
+import fcntl
 import math
+import os
+import time
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
@@ -16,13 +25,16 @@ from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
 from baselines.ppo import PPO, PPOConfig
 from rlbnk.policies import ConcatPolicy, SwitchPolicy, knowledge_action
+from suites import demos as demo_files
 from suites import results
-from suites.artifacts import load_knowledge
+from suites.artifacts import key_of, load_knowledge
 from suites.envs import make_env
+from suites.envs.wrappers import SparseReward
 from suites.experts import load_expert
-from suites.registry import Method, Setting, load_tasks
+from suites.registry import Method, Setting, config_class, load_tasks
 
 EVAL_SEED_OFFSET = 10_000  # fixed-policy evaluations never replay the demonstration episodes (seed 0)
+NOISE_SEED_OFFSET = 20_000
 
 
 def trial_id(setting: str, method: str, seed: int) -> str:
@@ -30,18 +42,24 @@ def trial_id(setting: str, method: str, seed: int) -> str:
 
 
 def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seed: int, episodes: int,
-              ppo_params: dict, knowledge_path: Path | None) -> dict:
+              params: dict, demos_path: Path | None, knowledge_path: Path | None,
+              noise_rollouts: int | None = None) -> dict:
     """Everything a worker needs, as plain data (it crosses process and machine boundaries)."""
     return {
         "trial_id": trial_id(setting.name, method.name, seed),
         "run_dir": str(run_dir),
         "suite": suite,
         "seed": seed,
-        "setting": {"name": setting.name, "task": setting.task, "physics": setting.physics},
+        "setting": {"name": setting.name, "task": setting.task, "physics": setting.physics,
+                    "source_physics": setting.source_physics, "sparse_T": setting.sparse_T,
+                    "sparse_flush": setting.sparse_flush, "noise": list(setting.noise),
+                    "noise_rollouts": noise_rollouts or setting.noise_rollouts},
         "method": {"name": method.name, "learner": method.learner, "guide": method.guide,
-                   "threshold": method.threshold, "eval_episodes": method.eval_episodes},
+                   "threshold": method.threshold, "eval_episodes": method.eval_episodes,
+                   "pretrain_episodes": method.pretrain_episodes},
         "episodes": episodes,
-        "ppo_params": ppo_params,
+        "params": params,
+        "demos_path": None if demos_path is None else str(demos_path),
         "knowledge_path": None if knowledge_path is None else str(knowledge_path),
     }
 
@@ -55,49 +73,123 @@ def _guide(spec: dict, knowledge):
     return None
 
 
-def episode_records(spec: dict):
-    """The learner or evaluator of the spec, as (phase, iterator of EpisodeRecords)."""
-    task = load_tasks()[spec["setting"]["task"]]
+def training_env(spec: dict, task):
     env = make_env(task, spec["setting"]["physics"])
+    if spec["setting"]["sparse_T"]:
+        env = SparseReward(env, spec["setting"]["sparse_T"], flush=spec["setting"]["sparse_flush"])
+    return env
+
+
+@contextmanager
+def _locked(path: Path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def pretrained_state(spec: dict, task) -> dict:
+    """PPO trained in the source MDP: once per (inputs, seed), shared by the settings that need it."""
+    import torch
+
+    method, setting = spec["method"], spec["setting"]
+    key = key_of("pretrain", task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"],
+                 spec["seed"])
+    path = Path(spec["run_dir"]) / "artifacts" / "pretrained" / f"ppo-{key}.pt"
+    with _locked(path.with_suffix(".lock")):  # a second trial with the same key waits, then loads
+        if not path.exists():
+            agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), spec["seed"])
+            for _ in agent.learn(make_env(task, setting["source_physics"]), method["pretrain_episodes"]):
+                pass
+            tmp = path.with_suffix(f".tmp{os.getpid()}")
+            torch.save(agent.state_dict(), tmp)
+            os.replace(tmp, path)
+        return torch.load(path, weights_only=False)
+
+
+def learner_records(spec: dict, task, knowledge):
+    """(phase, iterator of EpisodeRecords, the trained or fixed policy's batched act or None)."""
     method, seed = spec["method"], spec["seed"]
-    knowledge = load_knowledge(spec["knowledge_path"])[0] if spec["knowledge_path"] else None
-    if method["learner"] == "ppo":
-        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["ppo_params"]), seed, _guide(spec, knowledge))
-        return "train", agent.learn(env, spec["episodes"])
-    if method["learner"] == "expert":
+    env = training_env(spec, task)
+    learner = method["learner"]
+    if learner in ("ppo", "ppo_finetune"):
+        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seed, _guide(spec, knowledge))
+        if learner == "ppo_finetune":
+            agent.load_state_dict(pretrained_state(spec, task))
+        return "train", agent.learn(env, spec["episodes"]), agent
+    if learner == "dqfd":
+        from baselines.dqfd import DQfD
+
+        demos = demo_files.load(spec["demos_path"])
+        agent = DQfD(task.obs_dim, task.n_actions, config_class("dqfd")(**spec["params"]), seed, demos)
+        return "train", agent.learn(env, spec["episodes"]), agent
+    eval_seed = EVAL_SEED_OFFSET + seed
+    if learner == "bc":
+        from baselines.bc import train_bc
+
+        demos = demo_files.load(spec["demos_path"])
+        policy = train_bc(demos, task.n_actions, config_class("bc")(**spec["params"]), seed)
+        return "eval", evaluate(policy.act, env, method["eval_episodes"], eval_seed), policy
+    if learner == "expert":
         policy, _ = load_expert(task.name, task.expert)
-        return "eval", evaluate(policy, env, method["eval_episodes"], EVAL_SEED_OFFSET + seed)
-    if method["learner"] == "knowledge":
+        return "eval", evaluate(policy, env, method["eval_episodes"], eval_seed), None
+    if learner == "knowledge":
         return "eval", evaluate(lambda obs: knowledge_action(knowledge, obs), env, method["eval_episodes"],
-                                EVAL_SEED_OFFSET + seed, knowledge_share=1.0)
-    raise ValueError(f"unknown learner {method['learner']!r}")
+                                eval_seed, knowledge_share=1.0), None
+    raise ValueError(f"unknown learner {learner!r}")
+
+
+def noise_rows(spec: dict, task, agent, start: float) -> list[dict]:
+    """Evaluation rows of the trained policy at every noise level of the setting."""
+    from suites.evaluation import make_vector_cartpole, noisy_returns
+
+    setting = spec["setting"]
+    envs = make_vector_cartpole(setting["noise_rollouts"], setting["physics"], task.max_episode_steps)
+    rows = []
+    for j, phi in enumerate(setting["noise"]):
+        returns, lengths = noisy_returns(agent.act_batch, envs, phi, NOISE_SEED_OFFSET + 100 * spec["seed"] + j)
+        steps = lengths.cumsum()
+        name = f"{setting['name']}_phi{phi:.2f}"
+        wall = time.perf_counter() - start
+        for i, (ret, length) in enumerate(zip(returns, lengths)):
+            rows.append({"setting": name, "phase": "eval", "episode": i + 1, "env_steps": int(steps[i]),
+                         "length": int(length), "true_return": float(ret), "agent_return": float(ret),
+                         "knowledge_share": math.nan, "wall_time": wall})
+    envs.close()
+    return rows
 
 
 def run_trial(spec: dict) -> dict:
     """Run one trial and write ``trials/<id>.parquet``; on failure write ``trials/<id>.error`` and raise."""
     set_torch_threads()
     run_dir = Path(spec["run_dir"])
+    start = time.perf_counter()
     try:
-        phase, records = episode_records(spec)
+        task = load_tasks()[spec["setting"]["task"]]
+        knowledge = load_knowledge(spec["knowledge_path"])[0] if spec["knowledge_path"] else None
+        phase, records, agent = learner_records(spec, task, knowledge)
         rows = []
         for rec in records:
             if math.isnan(rec.true_return) or math.isnan(rec.agent_return):
                 raise FloatingPointError(f"NaN return in episode {rec.episode}")
-            rows.append(rec.as_dict())
+            rows.append({"setting": spec["setting"]["name"], "phase": phase, **rec.as_dict()})
+        if spec["setting"]["noise"]:
+            rows += noise_rows(spec, task, agent, start)
         frame = pd.DataFrame(rows)
-        frame.insert(0, "phase", phase)
         frame.insert(0, "seed", spec["seed"])
         frame.insert(0, "method", spec["method"]["name"])
-        frame.insert(0, "setting", spec["setting"]["name"])
         frame.insert(0, "suite", spec["suite"])
         results.write_trial(run_dir, spec["trial_id"], frame)
     except Exception:
         results.write_trial_error(run_dir, spec["trial_id"], traceback.format_exc())
         raise
-    last = frame.tail(50)
+    own = frame[frame["setting"] == spec["setting"]["name"]]
     return {
-        "episodes": len(frame),
-        "env_steps": int(frame["env_steps"].iloc[-1]),
-        "final_return": float(last["true_return"].mean()),
-        "wall_time": float(frame["wall_time"].iloc[-1]),
+        "episodes": len(own),
+        "env_steps": int(own["env_steps"].iloc[-1]),
+        "final_return": float(own.tail(50)["true_return"].mean()),
+        "wall_time": time.perf_counter() - start,
     }

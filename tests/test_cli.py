@@ -66,8 +66,8 @@ def test_smoke_run_end_to_end(tmp_path):
     assert manifest["packages"]["torch"].startswith("2.13")
     assert all(len(h) == 64 for h in manifest["demonstrations"].values())
     report = (run_dir / "report" / "report.md").read_text()
-    assert "![cartpole](fig_cartpole.png)" in report and "NIW per threshold" in report
-    assert (run_dir / "report" / "fig_cartpole.png").stat().st_size > 10_000
+    assert "![normal](fig_normal.png)" in report and "NIW per threshold" in report
+    assert (run_dir / "report" / "fig_normal.png").stat().st_size > 10_000
     # the report regenerates from the records alone, identically
     first = report
     again = cli("report", str(run_dir))

@@ -21,8 +21,8 @@ def prepared(tmp_path_factory):
 def spec_for(prepared, method, run_dir=None):
     base_dir, the_plan, artifacts = prepared
     t = next(t for t in the_plan.trials if t.method.name == method)
-    return make_spec(run_dir or base_dir, "normal", t.setting, t.method, t.seed, t.episodes, t.ppo_params,
-                     artifacts[(t.setting.name, t.method.name)])
+    return make_spec(run_dir or base_dir, "normal", t.setting, t.method, t.seed, t.episodes, t.params,
+                     *artifacts[(t.setting.name, t.method.name)])
 
 
 @pytest.mark.parametrize("method", ["ppo", "rlbnk_switch", "rlbnk_concat", "expert", "knowledge"])
@@ -63,3 +63,53 @@ def test_failing_trial_writes_its_error_and_raises(prepared, tmp_path):
     error = (tmp_path / "trials" / f"{spec['trial_id']}.error").read_text()
     assert "FileNotFoundError" in error
     assert not (tmp_path / "trials" / f"{spec['trial_id']}.parquet").exists()
+
+
+def planned(suite, run_dir, setting=None, method=None):
+    the_plan = plan(load_suite(suite), seeds=1, smoke=True)
+    artifacts = prepare_artifacts(the_plan, run_dir, log=lambda *_: None)
+    specs = [make_spec(run_dir, suite, t.setting, t.method, t.seed, t.episodes, t.params,
+                       *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts)
+             for t in the_plan.trials
+             if (setting is None or t.setting.name == setting) and (method is None or t.method.name == method)]
+    return specs
+
+
+def test_sparse_setting_keeps_the_true_return(tmp_path):
+    spec = planned("sparse_reward", tmp_path, "sparse_T25", "ppo")[0]
+    run_trial(spec)
+    frame = pd.read_parquet(tmp_path / "trials" / f"{spec['trial_id']}.parquet")
+    assert (frame["agent_return"] <= frame["true_return"]).all()
+    # the agent saw only whole windows of 25 rewards of 1
+    assert ((frame["agent_return"] % 25) == 0).all()
+    assert (frame["agent_return"] == 25 * (frame["length"] // 25)).all()
+
+
+def test_generalization_learns_in_the_target_with_source_knowledge(tmp_path):
+    specs = planned("generalization", tmp_path, "pole_length")
+    by_method = {s["method"]["name"]: s for s in specs}
+    switch = by_method["rlbnk_switch"]
+    assert switch["setting"]["physics"]["pole_length"] == 3.0
+    from suites.demos import load
+
+    demos = load(switch["demos_path"])
+    assert demos.meta["physics"] == {"pole_length": 1.0, "cart_mass": 1.0}  # source MDP
+
+
+def test_ppo_finetune_pretrains_once_per_seed_and_reuses_it(tmp_path):
+    specs = planned("generalization", tmp_path, method="ppo_finetune")
+    assert len(specs) == 2  # pole_length and cart_mass share the source MDP
+    for spec in specs:
+        run_trial(spec)
+    pretrained = list((tmp_path / "artifacts" / "pretrained").glob("*.pt"))
+    assert len(pretrained) == 1
+
+
+def test_noise_setting_adds_evaluation_rows_per_phi(tmp_path):
+    spec = planned("noise", tmp_path, method="rlbnk_concat")[0]
+    run_trial(spec)
+    frame = pd.read_parquet(tmp_path / "trials" / f"{spec['trial_id']}.parquet")
+    evals = frame[frame["phase"] == "eval"]
+    assert sorted(evals["setting"].unique()) == [f"noise_phi{p:.2f}" for p in (0.1, 0.2, 0.3, 0.4, 0.5)]
+    assert (evals.groupby("setting").size() == spec["setting"]["noise_rollouts"]).all()
+    assert (frame[frame["phase"] == "train"]["setting"] == "noise").all()
