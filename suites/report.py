@@ -19,6 +19,7 @@ import pandas as pd  # noqa: E402
 
 from suites import metrics  # noqa: E402
 from suites.artifacts import load_knowledge  # noqa: E402
+from suites.claims import evaluate_claims, load_claims, verdict_markdown  # noqa: E402
 from suites.registry import load_methods, load_tasks  # noqa: E402
 from suites.results import read_manifest, read_records  # noqa: E402
 
@@ -32,6 +33,7 @@ def _label(methods: dict, name: str) -> str:
 
 
 def per_seed_metrics(train: pd.DataFrame, solved: float) -> pd.DataFrame:
+    """One row per (method, seed) of learning curves: jump-start, final, AUC, episodes to solved."""
     rows = []
     for (method, seed), run in train.groupby(["method", "seed"], sort=True):
         returns = run.sort_values("episode")["true_return"].to_numpy()
@@ -42,12 +44,28 @@ def per_seed_metrics(train: pd.DataFrame, solved: float) -> pd.DataFrame:
             "episodes": len(returns),
             "jump_start": metrics.jump_start(returns, JUMP_START_EPISODES),
             "final": metrics.final_performance(returns, FINAL_EPISODES),
+            "auc": float(returns.mean()),
             "episodes_to_solved": metrics.episodes_to_threshold(returns, solved, SOLVED_WINDOW),
             "knowledge_share": float(np.average(run["knowledge_share"], weights=run["length"])),
             "env_steps": int(run["env_steps"].max()),
             "steps_per_s": float(run["env_steps"].max() / wall) if wall > 0 else float("nan"),
         })
     return pd.DataFrame(rows)
+
+
+def per_seed_evals(evals: pd.DataFrame) -> pd.DataFrame:
+    """One row per (setting, method, seed) of fixed-policy or noise evaluations: their mean return.
+
+    A flat line has no learning curve, so its jump-start, final and AUC are all that mean, which lets
+    claims compare learners with fixed policies (e.g. Imitation) on the same metric.
+    """
+    if evals.empty:
+        return pd.DataFrame(columns=["setting", "method", "seed", "eval_return"])
+    g = evals.groupby(["setting", "method", "seed"], sort=True)["true_return"].mean().rename("eval_return")
+    out = g.reset_index()
+    for col in ("jump_start", "final", "auc"):
+        out[col] = out["eval_return"]
+    return out
 
 
 def _mean_std(values: pd.Series, digits: int = 1) -> str:
@@ -206,6 +224,21 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
     return lines
 
 
+VERDICTS = ("reproduced", "not reproduced", "inconclusive")
+
+
+def claim_verdicts(per_seed: pd.DataFrame) -> pd.DataFrame:
+    """Verdicts of every registered claim; each figure (id prefix) is its own Holm family."""
+    claims = load_claims()
+    cols = ["setting", "method", "seed"]
+    frame = per_seed.dropna(subset=["seed"]) if len(per_seed) else pd.DataFrame(columns=cols)
+    families: dict[str, list] = {}
+    for claim in claims:
+        families.setdefault(claim.id.split("-")[0], []).append(claim)
+    tables = [evaluate_claims(frame, family) for family in families.values()]
+    return pd.concat(tables, ignore_index=True)
+
+
 def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
     phis = setting["noise"]
     lines = ["| method | " + " | ".join(f"Phi = {p:.2f}" for p in phis) + " |", "|---|" + "---|" * len(phis)]
@@ -258,11 +291,12 @@ def make_report(run_dir: Path, log=print) -> Path:
             train, evals = sub[sub["phase"] == "train"], sub[sub["phase"] == "eval"]
             per_seed = per_seed_metrics(train, task.solved_return)
             per_seed.insert(0, "setting", name)
-            all_metrics.append(per_seed)
+            all_metrics += [per_seed, per_seed_evals(evals)]
             lines += [f"### Setting `{name}` ({setting.get('figure', '')})", "", describe_setting(setting), "",
                       summary_table(per_seed, evals, methods, task.solved_return), ""]
             if setting.get("noise"):
                 noisy = records[records["setting"].str.startswith(f"{name}_phi") & (records["phase"] == "eval")]
+                all_metrics.append(per_seed_evals(noisy))
                 lines += [f"Return under observation noise ({setting['noise_rollouts']} rollouts per trained "
                           "policy and Phi; mean ± std over all rollouts of all seeds):", "",
                           noise_table(noisy, setting, methods), ""]
@@ -275,6 +309,18 @@ def make_report(run_dir: Path, log=print) -> Path:
             lines += knowledge_section(run_dir, manifest, name, methods)
     table = pd.concat(all_metrics, ignore_index=True) if all_metrics else pd.DataFrame()
     table.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
+    verdicts = claim_verdicts(table)
+    verdicts.to_csv(out / "claims.csv", index=False, float_format="%.6g")
+    ran = verdicts[verdicts["verdict"] != "not run"]
+    claims_lines = ["## Claims", "",
+                    "Each claim of the paper's section 5 (`suites/config/claims.toml`) tested on this run: one-sided "
+                    "Welch t-test (or a censoring-aware Mann-Whitney test for episodes-to-solved), Holm-corrected "
+                    "within each figure, 95% bootstrap CI of the difference (fixed seed). "
+                    f"{len(ran)} of {len(verdicts)} claims are covered by this run; "
+                    + ", ".join(f"{(ran['verdict'] == v).sum()} {v}" for v in VERDICTS) + ".", "",
+                    verdict_markdown(ran) if len(ran) else "(no claim is covered by this run)", ""]
+    at = lines.index("## " + next(iter(groups))) if groups else len(lines)
+    lines[at:at] = claims_lines
     (out / "report.md").write_text("\n".join(lines) + "\n")
     log(f"report: {out / 'report.md'}")
     return out / "report.md"

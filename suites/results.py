@@ -26,6 +26,9 @@ WALL_TIME_COLUMNS = ["wall_time"]  # the only fields allowed to differ between t
 PACKAGES = ["numpy", "scipy", "torch", "gymnasium", "pgmpy", "pandas", "pyarrow", "ray", "matplotlib", "seaborn"]
 
 
+RUN_FORMAT = 1  # bumped when the run folder's layout or the manifest's fields change
+
+
 class RunDirError(Exception):
     """A run folder that cannot be read or written as asked."""
 
@@ -87,9 +90,13 @@ def read_manifest(run_dir: Path) -> dict:
     if not path.exists():
         raise RunDirError(f"{run_dir}: no manifest.json (not a run folder)")
     try:
-        return json.loads(path.read_text())
+        manifest = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise RunDirError(f"{path}: not valid JSON ({exc})") from None
+    if manifest.get("run_format") != RUN_FORMAT:
+        raise RunDirError(f"{path}: run format {manifest.get('run_format')!r}, this suite reads {RUN_FORMAT} "
+                          "(made by another version of the suite)")
+    return manifest
 
 
 def write_manifest(run_dir: Path, manifest: dict) -> None:

@@ -218,6 +218,7 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
     start = time.time()
     run_dir.mkdir(parents=True, exist_ok=True)
     manifest = {
+        "run_format": results.RUN_FORMAT,
         "suite": the_plan.suite.to_dict(),
         "smoke": the_plan.smoke,
         "seeds": list(the_plan.seeds),
