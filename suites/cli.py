@@ -43,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--num-cpus", type=_positive_int, help="CPUs of the local Ray (default: all)")
     where.add_argument("--address", help="address of an existing Ray cluster")
     run.add_argument("--out", type=Path, help="run folder (default results/runs/<suite>/<time>)")
+    run.add_argument("--resume", type=Path, metavar="RUN_DIR",
+                     help="continue an interrupted run: finished trials are kept, the others run again")
+    run.add_argument("--retries", type=int, default=1, help="times a failing trial is retried (default 1)")
     run.add_argument("--no-report", action="store_true", help="skip the report at the end")
 
     report = sub.add_parser("report", help="regenerate figures and tables from a run folder")
@@ -73,17 +76,29 @@ def cmd_list() -> int:
 
 def cmd_run(args) -> int:
     from suites.registry import load_suite
-    from suites.runner import execute, new_run_dir, plan
+    from suites.runner import RunError, execute, new_run_dir, plan
 
     suite = load_suite(args.suite)
-    the_plan = plan(suite, seeds=args.seeds, episodes=args.episodes, smoke=args.smoke)
+    seeds, episodes, smoke = args.seeds, args.episodes, args.smoke
+    if args.resume is not None:
+        if args.out is not None:
+            raise RunError("--resume and --out both name the run folder: give one")
+        from suites.results import read_manifest
+
+        before = read_manifest(args.resume).get("plan") or {}
+        if before.get("suite") != suite.name:
+            raise RunError(f"--resume {args.resume}: that folder holds a run of suite {before.get('suite')!r}, "
+                           f"not {suite.name!r}")
+        seeds, episodes, smoke = seeds or before["seeds"], episodes or before["episodes"], smoke or before["smoke"]
+    the_plan = plan(suite, seeds=seeds, episodes=episodes, smoke=smoke)
     if args.dry_run:
         print(the_plan.describe())
         return 0
-    run_dir = new_run_dir(suite.name, args.out)
+    run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
     print(f"suite {suite.name}: {len(the_plan.trials)} trials -> {run_dir}", flush=True)
     run_dir, failed = execute(the_plan, run_dir, num_cpus=args.num_cpus, address=args.address,
-                              log=lambda line: print(line, flush=True))
+                              log=lambda line: print(line, flush=True), retries=args.retries,
+                              resume=args.resume is not None)
     if not args.no_report:
         from suites.report import make_report
 

@@ -50,6 +50,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 def write_trial(run_dir: Path, trial_id: str, frame: pd.DataFrame) -> Path:
     path = run_dir / "trials" / f"{trial_id}.parquet"
     atomic_write_bytes(path, frame[COLUMNS].to_parquet(index=False))
+    (run_dir / "trials" / f"{trial_id}.error").unlink(missing_ok=True)  # an earlier attempt's failure
     return path
 
 

@@ -48,6 +48,11 @@ class Plan:
     seeds: tuple[int, ...]
     smoke: bool
     trials: tuple[PlannedTrial, ...]
+    episodes: int | None = None
+
+    def key(self) -> dict:
+        """What a resumed run must agree on."""
+        return {"suite": self.suite.name, "seeds": len(self.seeds), "episodes": self.episodes, "smoke": self.smoke}
 
     def describe(self) -> str:
         """The trial grid and a cost estimate (upper bound: every episode at the step limit)."""
@@ -93,7 +98,7 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
             for seed in range(n_seeds):
                 trials.append(PlannedTrial(setting, method, seed, budget, params))
     trials.sort(key=lambda t: not t.method.trains)
-    return Plan(suite, tuple(range(n_seeds)), smoke, tuple(trials))
+    return Plan(suite, tuple(range(n_seeds)), smoke, tuple(trials), episodes)
 
 
 def new_run_dir(suite: str, out: Path | None) -> Path:
@@ -209,53 +214,79 @@ def start_ray(num_cpus: int | None, address: str | None) -> None:
 
 
 def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address: str | None = None,
-            log=print) -> tuple[Path, list[str]]:
-    """Run every trial of the plan; returns the run folder and the ids of failed trials."""
+            log=print, retries: int = 1, resume: bool = False) -> tuple[Path, list[str]]:
+    """Run every trial of the plan; returns the run folder and the ids of failed trials.
+
+    ``resume``: ``run_dir`` holds an interrupted run of the same plan; finished trials (their
+    record files exist) are kept, the others run again. A failing trial is retried ``retries``
+    times before it counts as failed; the other trials go on either way.
+    """
     if num_cpus is not None and num_cpus < 1:
         raise RunError(f"--num-cpus must be a positive integer, got {num_cpus}")
+    if retries < 0:
+        raise RunError(f"--retries must be >= 0, got {retries}")
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no tensorboard/csv clutter
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     start = time.time()
-    run_dir.mkdir(parents=True, exist_ok=True)
-    manifest = {
-        "run_format": results.RUN_FORMAT,
-        "suite": the_plan.suite.to_dict(),
-        "smoke": the_plan.smoke,
-        "seeds": list(the_plan.seeds),
-        "command": sys.argv,
-        "status": "running",
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        **results.environment_info(),
-    }
-    results.write_manifest(run_dir, manifest)
-    artifacts = prepare_artifacts(the_plan, run_dir, log=log)
-    specs = [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.params,
-                       *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts)
-             for t in the_plan.trials]
-    manifest["trials"] = {s["trial_id"]: {"method": s["method"], "setting": s["setting"], "seed": s["seed"],
-                                          "episodes": s["episodes"], "params": s["params"],
-                                          "knowledge": Path(s["knowledge_path"]).name if s["knowledge_path"] else None}
-                         for s in specs}
-    manifest["artifacts"] = sorted(p.name for p in (run_dir / "artifacts").iterdir())
-    results.write_manifest(run_dir, manifest)
-
-    start_ray(num_cpus, address)
+    if resume:
+        manifest = results.read_manifest(run_dir)
+        if manifest.get("plan") != the_plan.key():
+            raise RunError(f"--resume {run_dir}: that run was made with {manifest.get('plan')}, not {the_plan.key()}")
+    start_ray(num_cpus, address)  # an unreachable cluster fails here, before anything is written
     import ray
     from ray import tune
 
-    progress = _Progress(len(specs), log)
-    log(f"running {len(specs)} trials on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
     try:
-        tuner = tune.Tuner(
-            tune.with_resources(_trainable, {"cpu": 1}),
-            param_space={"spec": tune.grid_search(specs)},
-            tune_config=tune.TuneConfig(reuse_actors=True,
-                                        trial_name_creator=lambda t: t.config["spec"]["trial_id"],
-                                        trial_dirname_creator=lambda t: t.config["spec"]["trial_id"]),
-            run_config=tune.RunConfig(storage_path=str(run_dir / "tune"), name="tune", verbose=0,
-                                      callbacks=[progress.callback]),
-        )
-        tuner.fit()
+        if not resume:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            manifest = {
+                "run_format": results.RUN_FORMAT,
+                "plan": the_plan.key(),
+                "suite": the_plan.suite.to_dict(),
+                "smoke": the_plan.smoke,
+                "seeds": list(the_plan.seeds),
+                "command": sys.argv,
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                **results.environment_info(),
+            }
+        manifest["status"] = "running"
+        results.write_manifest(run_dir, manifest)
+        artifacts = prepare_artifacts(the_plan, run_dir, log=log)
+        specs = [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.params,
+                           *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts)
+                 for t in the_plan.trials]
+        manifest["trials"] = {
+            s["trial_id"]: {"method": s["method"], "setting": s["setting"], "seed": s["seed"],
+                            "episodes": s["episodes"], "params": s["params"],
+                            "knowledge": Path(s["knowledge_path"]).name if s["knowledge_path"] else None}
+            for s in specs}
+        manifest["artifacts"] = sorted(p.name for p in (run_dir / "artifacts").iterdir())
+        done_before = results.finished_trials(run_dir)
+        todo = [s for s in specs if s["trial_id"] not in done_before]
+        if resume:
+            manifest.setdefault("resumes", []).append({
+                "at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "kept": sorted(done_before & set(manifest["trials"])),
+                "rerun": [s["trial_id"] for s in todo],
+            })
+            log(f"resuming: {len(done_before)} finished trials kept, {len(todo)} to run")
+        results.write_manifest(run_dir, manifest)
+
+        if todo:
+            progress = _Progress(len(todo), log)
+            log(f"running {len(todo)} trials on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
+            attempt = len(manifest.get("resumes", []))
+            tuner = tune.Tuner(
+                tune.with_resources(_trainable, {"cpu": 1}),
+                param_space={"spec": tune.grid_search(todo)},
+                tune_config=tune.TuneConfig(reuse_actors=True,
+                                            trial_name_creator=lambda t: t.config["spec"]["trial_id"],
+                                            trial_dirname_creator=lambda t: t.config["spec"]["trial_id"]),
+                run_config=tune.RunConfig(storage_path=str(run_dir / "tune"), name=f"attempt{attempt}", verbose=0,
+                                          callbacks=[progress.callback],
+                                          failure_config=tune.FailureConfig(max_failures=retries)),
+            )
+            tuner.fit()
     finally:
         ray.shutdown()
     frame = results.combine(run_dir)
@@ -265,7 +296,7 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
         "status": "finished" if not failed else "finished with failures",
         "failed_trials": failed,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "wall_time_s": round(time.time() - start, 1),
+        "wall_time_s": round(time.time() - start, 1) + (manifest.get("wall_time_s") or 0.0),
         "records": len(frame),
         "demonstrations": {p.name: results_hash(p) for p in sorted((run_dir / "artifacts").glob("demos-*.npz"))},
     })
