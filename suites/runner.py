@@ -198,14 +198,36 @@ def _trainable(config: dict) -> None:
     tune.report(run_trial(config["spec"]))
 
 
+def _probe(address: str, timeout: float = 5.0) -> None:
+    """Fail fast when ``host:port`` (or ``ray://host:port``) accepts no TCP connection."""
+    import socket
+
+    target = address.split("://", 1)[-1]
+    host, sep, port = target.rpartition(":")
+    if not sep or not port.isdigit():
+        return  # "auto" or another form Ray resolves itself
+    try:
+        socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise RunError(f"--address {address}: cannot connect to a Ray cluster ({exc.strerror or exc})") from None
+
+
 def start_ray(num_cpus: int | None, address: str | None) -> None:
     import ray
 
     os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # no token written to the home folder
     quiet = {"log_to_driver": False, "logging_level": logging.ERROR, "include_dashboard": False}
     if address:
+        _probe(address)  # ray.init itself retries an unreachable address for many minutes
+        import baselines
+        import rlbnk
+        import suites
+
+        # ship this checkout's packages to the cluster's workers: nodes need only the dependencies
+        runtime_env = {"py_modules": [Path(m.__file__).parent for m in (rlbnk, baselines, suites)],
+                       "excludes": ["__pycache__"]}
         try:
-            ray.init(address=address, **quiet)
+            ray.init(address=address, runtime_env=runtime_env, **quiet)
         except Exception as exc:  # ConnectionError, ValueError, RuntimeError depending on the failure
             raise RunError(f"--address {address}: cannot connect to a Ray cluster ({type(exc).__name__}: "
                            f"{str(exc).splitlines()[0] if str(exc) else ''})") from None

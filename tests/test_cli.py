@@ -73,3 +73,30 @@ def test_smoke_run_end_to_end(tmp_path):
     again = cli("report", str(run_dir))
     assert again.returncode == 0, again.stderr
     assert (run_dir / "report" / "report.md").read_text() == first
+
+
+def test_unreachable_cluster_is_one_line_and_writes_nothing(tmp_path):
+    out = cli("run", "normal", "--smoke", "--address", "127.0.0.1:1", "--out", str(tmp_path / "run"))
+    assert out.returncode == 2, out.stderr
+    assert "--address 127.0.0.1:1: cannot connect" in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_resume_of_a_folder_without_a_run(tmp_path):
+    out = cli("run", "normal", "--resume", str(tmp_path))
+    assert out.returncode == 2 and "no manifest.json" in out.stderr
+
+
+def test_resume_with_a_corrupt_demonstration_file(tmp_path):
+    from suites.registry import load_suite
+    from suites.runner import plan, prepare_artifacts
+    from suites.results import RUN_FORMAT, write_manifest
+
+    the_plan = plan(load_suite("normal"), smoke=True)
+    prepare_artifacts(the_plan, tmp_path, log=lambda *_: None)
+    write_manifest(tmp_path, {"run_format": RUN_FORMAT, "plan": the_plan.key()})
+    demo = next((tmp_path / "artifacts").glob("demos-*.npz"))
+    demo.write_bytes(demo.read_bytes()[:100])
+    out = cli("run", "normal", "--smoke", "--resume", str(tmp_path), "--num-cpus", "1")
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert demo.name in out.stderr and "truncated or corrupt" in out.stderr

@@ -77,7 +77,8 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     assert len(kept) >= 2
     assert not (broken_dir / "records.parquet").exists()  # the driver died before gathering
 
-    resumed = start(*ARGS[:2], "--resume", str(broken_dir), "--num-cpus", "2", "--no-report")
+    # one CPU now: the records must not depend on how many trials ran side by side
+    resumed = start(*ARGS[:2], "--resume", str(broken_dir), "--num-cpus", "1", "--no-report")
     try:
         out, _ = resumed.communicate(timeout=600)
     finally:

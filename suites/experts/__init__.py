@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from baselines.mlp import NumpyMLP
+from suites.experts.ple import catcher_controller, flappybird_controller
 
 HERE = Path(__file__).parent
 Policy = Callable[[np.ndarray], int]
@@ -25,7 +26,11 @@ def cartpole_controller(obs: np.ndarray) -> int:
     return 1 if 3.0 * obs[2] + obs[3] > 0 else 0
 
 
-CONTROLLERS: dict[str, dict[str, Policy]] = {"cartpole": {"controller": cartpole_controller}}
+CONTROLLERS: dict[str, dict[str, Policy]] = {
+    "cartpole": {"controller": cartpole_controller},
+    "catcher": {"controller": catcher_controller},  # suites/experts/ple.py
+    "flappybird": {"controller": flappybird_controller},
+}
 
 
 def weights_path(task: str, kind: str) -> Path:
