@@ -194,6 +194,7 @@ class Method:
     params: dict = field(default_factory=dict)
     eval_episodes: int = 100
     pretrain_episodes: int = 0
+    max_episodes: int | None = None  # caps the setting's episode budget for this method (cost)
     description: str = ""
 
     @property
@@ -210,7 +211,7 @@ class Method:
 
 
 METHOD_FIELDS = ("learner", "label", "guide", "threshold", "knowledge", "params", "eval_episodes",
-                 "pretrain_episodes", "description")
+                 "pretrain_episodes", "max_episodes", "description")
 
 
 def config_class(learner: str):
@@ -260,6 +261,7 @@ def load_methods(path: Path = CONFIG_DIR / "methods.toml") -> dict[str, Method]:
             params=_check_params(path, f"{name}.params", f.get("params", dict, {}), learner),
             eval_episodes=f.get("eval_episodes", int, 100, minimum=1),
             pretrain_episodes=f.get("pretrain_episodes", int, 0, minimum=0),
+            max_episodes=f.get("max_episodes", int, None, minimum=1),
             description=f.get("description", str, ""),
         )
         if learner != "ppo" and methods[name].guide != "none":

@@ -92,11 +92,14 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
             params = {**load_hyperparams(method.learner).get(setting.task, {}), **method.params}
             if smoke and method.learner in ("ppo", "ppo_finetune"):
                 params.update(suite.smoke_params)
+            if smoke and method.learner == "dqfd":
+                params["pretrain_steps"] = min(params.get("pretrain_steps", 2000), 200)
             if smoke:
                 method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget),
                                              pretrain_episodes=min(method.pretrain_episodes, budget))
+            own = min(budget, method.max_episodes) if method.max_episodes and not episodes else budget
             for seed in range(n_seeds):
-                trials.append(PlannedTrial(setting, method, seed, budget, params))
+                trials.append(PlannedTrial(setting, method, seed, own, params))
     trials.sort(key=lambda t: not t.method.trains)
     return Plan(suite, tuple(range(n_seeds)), smoke, tuple(trials), episodes)
 

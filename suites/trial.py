@@ -19,6 +19,7 @@ import traceback
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from baselines.expert import evaluate
@@ -29,7 +30,7 @@ from suites import demos as demo_files
 from suites import results
 from suites.artifacts import key_of, load_knowledge
 from suites.envs import make_env
-from suites.envs.wrappers import SparseReward
+from suites.envs.wrappers import SparseReward, sparsify
 from suites.experts import load_expert
 from suites.registry import Method, Setting, config_class, load_tasks
 
@@ -124,6 +125,9 @@ def learner_records(spec: dict, task, knowledge):
         from baselines.dqfd import DQfD
 
         demos = demo_files.load(spec["demos_path"])
+        if spec["setting"]["sparse_T"]:  # replayed demonstrations carry the reward the agent would see
+            demos.rewards = sparsify(demos.rewards, demos.terminated | demos.truncated, spec["setting"]["sparse_T"],
+                                     spec["setting"]["sparse_flush"]).astype(np.float32)
         agent = DQfD(task.obs_dim, task.n_actions, config_class("dqfd")(**spec["params"]), seed, demos)
         return "train", agent.learn(env, spec["episodes"]), agent
     eval_seed = EVAL_SEED_OFFSET + seed

@@ -102,3 +102,15 @@ def test_batched_noise_evaluation_matches_its_contract():
     balance = lambda obs: (3 * obs[:, 2] + obs[:, 3] > 0).astype(np.int64)  # noqa: E731
     r3, _ = noisy_returns(balance, envs, 0.0, seed=0)
     assert (r3 == 50).all()  # the step limit of the vector env is respected
+
+
+def test_sparsify_matches_the_wrapper_on_stored_episodes():
+    from suites.envs.wrappers import sparsify
+
+    rewards = np.array([1, 2, 3, 4, 5, 6, 7, 1, 1, 1], dtype=float)
+    ends = np.zeros(10, dtype=bool)
+    ends[[6, 9]] = True  # two episodes: 7 steps, 3 steps
+    np.testing.assert_array_equal(sparsify(rewards, ends, 3), [0, 0, 6, 0, 0, 15, 0, 0, 0, 3])
+    live = [r for r, _ in given([1, 2, 3, 4, 5, 6, 7], 3)] + [r for r, _ in given([1, 1, 1], 3)]
+    np.testing.assert_array_equal(sparsify(rewards, ends, 3), live)
+    np.testing.assert_array_equal(sparsify(rewards, ends, 3, flush=True)[[6, 9]], [7, 3])

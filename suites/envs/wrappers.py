@@ -39,6 +39,24 @@ class SparseReward(gym.Wrapper):
         return obs, given, terminated, truncated, info
 
 
+def sparsify(rewards: np.ndarray, episode_end: np.ndarray, T: int, flush: bool = False) -> np.ndarray:
+    """What :class:`SparseReward` would have given for a stored reward sequence.
+
+    ``episode_end[i]`` is True where an episode ends (terminated or truncated); used to give
+    replayed demonstrations the reward an agent sees in the same setting.
+    """
+    out = np.zeros(len(rewards), dtype=np.float64)
+    t, window = 0, 0.0
+    for i, (r, end) in enumerate(zip(rewards, episode_end)):
+        t += 1
+        window += float(r)
+        if t % T == 0 or (flush and end):
+            out[i], window = window, 0.0
+        if end:
+            t, window = 0, 0.0
+    return out
+
+
 def uniform_noise(rng: np.random.Generator, phi: float, shape) -> np.ndarray:
     """zeta ~ Uniform{||zeta||_inf <= phi}: each component independent in [-phi, phi]."""
     return rng.uniform(-phi, phi, size=shape)
