@@ -134,7 +134,7 @@ class PrioritizedReplay:
         self.agent_capacity = int(agent_capacity)
         self.capacity = self.n_demo + self.agent_capacity
         self.width = 3 * d + 6
-        c = self.col = {"action": 3 * d, "reward": 3 * d + 1, "n_return": 3 * d + 2, "disc1": 3 * d + 3,
+        self.col = {"action": 3 * d, "reward": 3 * d + 1, "n_return": 3 * d + 2, "disc1": 3 * d + 3,
                         "n_disc": 3 * d + 4, "is_demo": 3 * d + 5}
         self.table = np.zeros((self.capacity, self.width), dtype=np.float32)
         self.block = block

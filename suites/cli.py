@@ -51,6 +51,15 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="regenerate figures and tables from a run folder")
     report.add_argument("run_dir", type=Path)
 
+    board = sub.add_parser("leaderboard", help="rank methods per setting over one or more run folders")
+    board.add_argument("run_dirs", type=Path, nargs="+")
+    board.add_argument("--out", type=Path, default=Path("results") / "leaderboard",
+                       help="output folder (default results/leaderboard)")
+
+    check = sub.add_parser("check", help="regression gate: smoke of every suite + comparison with results/reference")
+    check.add_argument("--update", action="store_true", help="write the reference from this run instead")
+    check.add_argument("--num-cpus", type=_positive_int, help="CPUs of the local Ray (default: all)")
+
     expert = sub.add_parser("expert", help="train the PPO expert of a task (writes suites/experts/<task>-ppo.npz)")
     expert.add_argument("action", choices=["train"])
     expert.add_argument("task", choices=["cartpole"])
@@ -139,6 +148,18 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_run(args)
         if args.command == "report":
             return cmd_report(args)
+        if args.command == "leaderboard":
+            from suites.leaderboard import write_leaderboard
+
+            for d in args.run_dirs:
+                if not d.is_dir():
+                    raise RunDirError(f"{d}: no such run folder")
+            write_leaderboard(args.run_dirs, args.out)
+            return 0
+        if args.command == "check":
+            from suites.check import run_check
+
+            return run_check(update=args.update, num_cpus=args.num_cpus, log=lambda line: print(line, flush=True))
         return cmd_expert(args)
     except (*USER_ERRORS, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)

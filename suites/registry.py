@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from baselines.ppo import PPOConfig
 
 HERE = Path(__file__).parent
 DEFS_DIR = HERE / "defs"

@@ -20,6 +20,7 @@ import pandas as pd  # noqa: E402
 from suites import metrics  # noqa: E402
 from suites.artifacts import load_knowledge  # noqa: E402
 from suites.claims import evaluate_claims, load_claims, verdict_markdown  # noqa: E402
+from suites.html import markdown_to_html  # noqa: E402
 from suites.registry import load_methods, load_tasks  # noqa: E402
 from suites.results import read_manifest, read_records  # noqa: E402
 
@@ -76,17 +77,18 @@ def _mean_std(values: pd.Series, digits: int = 1) -> str:
 
 
 def summary_table(per_seed: pd.DataFrame, evals: pd.DataFrame, methods: dict, solved: float) -> str:
-    lines = [f"| method | jump-start (first {JUMP_START_EPISODES}) | final (last {FINAL_EPISODES}) | "
+    lines = [f"| method | episodes | jump-start (first {JUMP_START_EPISODES}) | final (last {FINAL_EPISODES}) | "
              f"episodes to {solved:g} ({SOLVED_WINDOW}-ep. mean) | knowledge share | env steps/s |",
-             "|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|"]
     for method, g in per_seed.groupby("method", sort=False):
         reached = g["episodes_to_solved"].notna().sum()
         to_solved = f"{_mean_std(g['episodes_to_solved'], 0)} (reached {reached}/{len(g)})"
-        lines.append(f"| {_label(methods, method)} | {_mean_std(g['jump_start'])} | {_mean_std(g['final'])} | "
-                     f"{to_solved} | {g['knowledge_share'].mean():.1%} | {g['steps_per_s'].mean():,.0f} |")
+        lines.append(f"| {_label(methods, method)} | {int(g['episodes'].max())} | {_mean_std(g['jump_start'])} | "
+                     f"{_mean_std(g['final'])} | {to_solved} | {g['knowledge_share'].mean():.1%} | "
+                     f"{g['steps_per_s'].mean():,.0f} |")
     for method, g in evals.groupby("method", sort=False):
         per_seed_mean = g.groupby("seed")["true_return"].mean()
-        lines.append(f"| {_label(methods, method)} (fixed policy, {len(g)} episodes) | "
+        lines.append(f"| {_label(methods, method)} (fixed policy) | {len(g)} evaluated | "
                      f"{_mean_std(per_seed_mean)} | {_mean_std(per_seed_mean)} | - | "
                      f"{g['knowledge_share'].mean():.0%} | - |")
     return "\n".join(lines)
@@ -321,8 +323,10 @@ def make_report(run_dir: Path, log=print) -> Path:
                     verdict_markdown(ran) if len(ran) else "(no claim is covered by this run)", ""]
     at = lines.index("## " + next(iter(groups))) if groups else len(lines)
     lines[at:at] = claims_lines
-    (out / "report.md").write_text("\n".join(lines) + "\n")
-    log(f"report: {out / 'report.md'}")
+    text = "\n".join(lines) + "\n"
+    (out / "report.md").write_text(text)
+    (out / "report.html").write_text(markdown_to_html(text, title=f"RLBNK suite report: {suite['name']}"))
+    log(f"report: {out / 'report.md'} (and report.html)")
     return out / "report.md"
 
 

@@ -68,11 +68,17 @@ def test_smoke_run_end_to_end(tmp_path):
     report = (run_dir / "report" / "report.md").read_text()
     assert "![normal](fig_normal.png)" in report and "NIW per threshold" in report
     assert (run_dir / "report" / "fig_normal.png").stat().st_size > 10_000
-    # the report regenerates from the records alone, identically
-    first = report
+    assert "## Claims" in report and (run_dir / "report" / "report.html").exists()
+    # the report regenerates from the records alone, byte for byte
+    files = sorted(p.name for p in (run_dir / "report").iterdir())
+    first = {name: (run_dir / "report" / name).read_bytes() for name in files}
     again = cli("report", str(run_dir))
     assert again.returncode == 0, again.stderr
-    assert (run_dir / "report" / "report.md").read_text() == first
+    assert {name: (run_dir / "report" / name).read_bytes() for name in files} == first
+    board = cli("leaderboard", str(run_dir), "--out", str(tmp_path / "board"))
+    assert board.returncode == 0, board.stderr
+    assert "| 1 |" in (tmp_path / "board" / "leaderboard.md").read_text()
+    assert (tmp_path / "board" / "leaderboard.csv").exists() and (tmp_path / "board" / "leaderboard.html").exists()
 
 
 def test_unreachable_cluster_is_one_line_and_writes_nothing(tmp_path):

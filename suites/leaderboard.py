@@ -1,0 +1,136 @@
+"""The leaderboard: per setting, methods ranked by final return with CIs and rank uncertainty.
+
+``python -m suites leaderboard RUN_DIR [RUN_DIR ...] [--out DIR]`` writes ``leaderboard.md``,
+``leaderboard.csv`` and ``leaderboard.html``. Per (setting, method): mean and IQM of the per-seed
+final return (last 50 episodes; fixed policies: their mean evaluation return), a 95% bootstrap CI of
+the mean, the rank distribution over bootstrap resamples of the seeds (mean rank and
+P(rank 1)), the compute it took (env steps, wall time, machine) and the demonstrations it used.
+Several run folders are pooled; a (setting, method, seed) present twice is an error.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from suites import stats
+from suites.html import markdown_to_html
+from suites.registry import TRAINING_LEARNERS, load_methods, load_tasks
+from suites.report import per_seed_evals, per_seed_metrics
+from suites.results import RunDirError, read_manifest, read_records
+
+N_BOOT = 2000
+SEED = 0
+
+
+def collect(run_dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
+    """Per-seed final returns of every run folder, with each run's cost and demonstration use."""
+    tasks, methods = load_tasks(), load_methods()
+    frames, costs = [], {}
+    for run_dir in run_dirs:
+        manifest = read_manifest(run_dir)
+        records = read_records(run_dir)
+        machine = manifest.get("machine", {})
+        for setting in manifest["suite"]["settings"]:
+            names = [setting["name"]] + [f"{setting['name']}_phi{p:.2f}" for p in setting.get("noise", [])]
+            for name in names:
+                sub = records[records["setting"] == name]
+                if sub.empty:
+                    continue
+                train, evals = sub[sub["phase"] == "train"], sub[sub["phase"] == "eval"]
+                per = pd.concat([per_seed_metrics(train, tasks[setting["task"]].solved_return).assign(setting=name),
+                                 per_seed_evals(evals)], ignore_index=True)
+                per["run"] = str(run_dir)
+                frames.append(per[["setting", "method", "seed", "final", "run"]])
+                for method, g in sub.groupby("method"):
+                    info = methods.get(method)
+                    uses_demos = info is not None and (info.needs_demos)
+                    costs[(name, method)] = {
+                        "env_steps": int(g.groupby("seed")["env_steps"].max().sum()),
+                        "wall_time_s": float(g.groupby("seed")["wall_time"].max().sum()),
+                        "machine": f"{machine.get('processor', '?')} x{machine.get('cpus', '?')}",
+                        "demonstrations": tasks[setting["task"]].demo_pairs if uses_demos else 0,
+                    }
+    if not frames:
+        raise RunDirError("no records in the given run folders")
+    per_seed = pd.concat(frames, ignore_index=True)
+    dup = per_seed.duplicated(["setting", "method", "seed"])
+    if dup.any():
+        r = per_seed[dup].iloc[0]
+        raise RunDirError(f"{r['run']}: setting {r['setting']}, method {r['method']}, seed {r['seed']} "
+                          "is also in another run folder")
+    return per_seed, costs
+
+
+def bootstrap_ranks(values: dict[str, np.ndarray], n_boot: int = N_BOOT, seed: int = SEED) -> dict[str, np.ndarray]:
+    """Rank of each method in each bootstrap resample of its seeds: 1 + the number of methods with a
+    strictly higher mean, so tied methods share a rank (two perfect policies are both first)."""
+    rng = np.random.default_rng(seed)
+    names = list(values)
+    means = np.stack([
+        values[m][rng.integers(0, len(values[m]), size=(n_boot, len(values[m])))].mean(axis=1) for m in names])
+    ranks = 1 + (means[None, :, :] > means[:, None, :]).sum(axis=1)
+    return {m: ranks[i] for i, m in enumerate(names)}
+
+
+def leaderboard(per_seed: pd.DataFrame, costs: dict) -> pd.DataFrame:
+    methods = load_methods()
+    rows = []
+    for setting, g in per_seed.groupby("setting", sort=True):
+        values = {m: gm["final"].to_numpy(float) for m, gm in g.groupby("method", sort=True)}
+        ranks = bootstrap_ranks(values)
+        for method, v in values.items():
+            low, high = stats.bootstrap_ci(v, np.mean, N_BOOT, 0.95, SEED)
+            info = methods.get(method)
+            rows.append({
+                "setting": setting,
+                "method": method,
+                "label": info.label if info else method,
+                "kind": "learner" if info is None or info.learner in TRAINING_LEARNERS else "fixed policy",
+                "seeds": len(v),
+                "final_mean": float(v.mean()),
+                "final_iqm": float(stats.iqm(v)),
+                "ci_low": low,
+                "ci_high": high,
+                "mean_rank": float(ranks[method].mean()),
+                "p_rank1": float((ranks[method] == 1).mean()),
+                **costs.get((setting, method), {}),
+            })
+    table = pd.DataFrame(rows)
+    table = table.sort_values(["setting", "final_mean"], ascending=[True, False], kind="stable")
+    table.insert(2, "rank", table.groupby("setting")["final_mean"].rank(method="min", ascending=False).astype(int))
+    return table.reset_index(drop=True)
+
+
+def to_markdown(table: pd.DataFrame) -> str:
+    lines = ["# Leaderboard", "",
+             "Per setting, methods ranked by mean final return (last 50 episodes; fixed policies: mean "
+             "evaluation return) over seeds, with a 95% bootstrap CI, the IQM, and the rank's uncertainty "
+             f"over {N_BOOT} bootstrap resamples of the seeds.", ""]
+    for setting, g in table.groupby("setting", sort=True):
+        lines += [f"## {setting}", "",
+                  "| rank | method | final (mean) | 95% CI | IQM | mean rank | P(rank 1) | seeds | env steps | "
+                  "wall time (s) | machine | demonstrations |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for _, r in g.iterrows():
+            lines.append(
+                f"| {r['rank']} | {r['label']}{' (fixed)' if r['kind'] == 'fixed policy' else ''} | "
+                f"{r['final_mean']:.1f} | [{r['ci_low']:.1f}, {r['ci_high']:.1f}] | {r['final_iqm']:.1f} | "
+                f"{r['mean_rank']:.2f} | {r['p_rank1']:.2f} | {r['seeds']} | {r.get('env_steps', 0):,} | "
+                f"{r.get('wall_time_s', float('nan')):.0f} | {r.get('machine', '')} | {r.get('demonstrations', 0)} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_leaderboard(run_dirs: list[Path], out: Path, log=print) -> Path:
+    per_seed, costs = collect([Path(d) for d in run_dirs])
+    table = leaderboard(per_seed, costs)
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / "leaderboard.csv", index=False, float_format="%.6g")
+    md = to_markdown(table)
+    (out / "leaderboard.md").write_text(md + "\n")
+    (out / "leaderboard.html").write_text(markdown_to_html(md, title="RLBNK suite leaderboard"))
+    log(f"leaderboard: {out / 'leaderboard.md'} ({table['setting'].nunique()} settings, {len(table)} rows)")
+    return out / "leaderboard.md"
