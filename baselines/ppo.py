@@ -59,6 +59,12 @@ class PPOConfig:
     def __post_init__(self) -> None:
         if self.timeout not in TIMEOUT_MODES:
             raise ValueError(f"timeout must be one of {TIMEOUT_MODES}, got {self.timeout!r}")
+        checks = {"lr": self.lr > 0, "gamma": 0 < self.gamma <= 1, "eps_clip": 0 < self.eps_clip < 1,
+                  "k_epochs": self.k_epochs >= 1, "update_timestep": self.update_timestep >= 1,
+                  "hidden": self.hidden >= 1, "beta1": 0 <= self.beta1 < 1, "beta2": 0 <= self.beta2 < 1}
+        bad = [name for name, ok in checks.items() if not ok]  # NaN fails every comparison too
+        if bad:
+            raise ValueError(f"{bad[0]} = {getattr(self, bad[0])!r} is out of range")
 
 
 class Guide(Protocol):
@@ -260,9 +266,11 @@ class PPO:
             advantage = target - values.detach()
             surrogate = torch.min(ratio * advantage, torch.clamp(ratio, 1 - cfg.eps_clip, 1 + cfg.eps_clip) * advantage)
             value_loss = nn.functional.mse_loss(values, target)
-            loss = -surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+            loss = (-surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy).mean()
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"PPO loss is {loss.item()} at update {self.updates + 1}")
             self.optimizer.zero_grad()
-            loss.mean().backward()
+            loss.backward()
             self.optimizer.step()
         self.return_mean, self.return_std = mean, std + 1e-5
         self.updates += 1

@@ -64,6 +64,7 @@ def build_knowledge(task: Task, method: Method, demos_path: Path, out_dir: Path,
     key = key_of("knowledge", demos.meta["sha256"], method.estimator, method.thresholds, method.threshold)
     path = out_dir / f"knowledge-{key}.json"
     if path.exists():
+        load_knowledge(path)  # a damaged cached module is an error, not a silent reuse
         return path
     table = niw_search(_features(task, demos.obs), task.physical_rank(demos.actions), task.niw_grid, list(task.features), task.n_actions,
                        dict(zip(task.features, task.feature_labels)))
@@ -99,6 +100,16 @@ def _features(task: Task, obs: np.ndarray) -> np.ndarray:
     return _abstraction(task, [0.0] * len(task.features)).features(obs)
 
 
+class ArtifactError(Exception):
+    """A shared artifact (knowledge module, ...) that is missing or cannot be read."""
+
+
 def load_knowledge(path: str | Path) -> tuple[KnowledgeModule, NIWTable, dict]:
-    data = json.loads(Path(path).read_text())
-    return KnowledgeModule.from_dict(data["module"]), NIWTable.from_dict(data["niw"]), data["summary"]
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+        return KnowledgeModule.from_dict(data["module"]), NIWTable.from_dict(data["niw"]), data["summary"]
+    except FileNotFoundError:
+        raise ArtifactError(f"{path}: file not found") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ArtifactError(f"{path}: not a readable knowledge module ({type(exc).__name__}: {exc})") from None

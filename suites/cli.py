@@ -10,11 +10,12 @@ import sys
 import warnings
 from pathlib import Path
 
+from suites.artifacts import ArtifactError
 from suites.demos import DemoFileError
 from suites.registry import DefinitionError
 from suites.results import RunDirError
 
-USER_ERRORS = (DefinitionError, DemoFileError, RunDirError)
+USER_ERRORS = (DefinitionError, DemoFileError, RunDirError, ArtifactError)
 
 
 def _positive_int(text: str) -> int:
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--resume", type=Path, metavar="RUN_DIR",
                      help="continue an interrupted run: finished trials are kept, the others run again")
     run.add_argument("--retries", type=int, default=1, help="times a failing trial is retried (default 1)")
+    run.add_argument("--cache-dir", type=Path, help="artifacts reused across runs (default results/cache)")
     run.add_argument("--no-report", action="store_true", help="skip the report at the end")
 
     report = sub.add_parser("report", help="regenerate figures and tables from a run folder")
@@ -107,7 +109,7 @@ def cmd_run(args) -> int:
     print(f"suite {suite.name}: {len(the_plan.trials)} trials -> {run_dir}", flush=True)
     run_dir, failed = execute(the_plan, run_dir, num_cpus=args.num_cpus, address=args.address,
                               log=lambda line: print(line, flush=True), retries=args.retries,
-                              resume=args.resume is not None)
+                              resume=args.resume is not None, cache_dir=args.cache_dir)
     if not args.no_report:
         from suites.report import make_report
 

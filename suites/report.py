@@ -21,12 +21,13 @@ from suites import metrics  # noqa: E402
 from suites.artifacts import load_knowledge  # noqa: E402
 from suites.claims import evaluate_claims, load_claims, verdict_markdown  # noqa: E402
 from suites.html import markdown_to_html  # noqa: E402
+from suites.report_stats import metric_table, pairwise_table  # noqa: E402
 from suites.registry import load_methods, load_tasks  # noqa: E402
 from suites.results import read_manifest, read_records  # noqa: E402
 
 SMOOTH = 10  # episodes in the moving average drawn in the figures
 JUMP_START_EPISODES, FINAL_EPISODES, SOLVED_WINDOW, SOLVED_WITHIN = 20, 50, 20, 200
-PALETTE = ["#0173b2", "#de8f05", "#029e73", "#d55e00", "#cc78bc", "#ca9161", "#fbafe4", "#949494"]  # colorblind
+PALETTE = ["#0173b2", "#de8f05", "#029e73", "#d55e00", "#cc78bc", "#ca9161", "#949494", "#56b4e9"]  # colorblind
 
 
 def _label(methods: dict, name: str) -> str:
@@ -111,9 +112,21 @@ def claims_checks(per_seed: pd.DataFrame) -> list[str]:
     return out
 
 
-def method_colors(names) -> dict[str, str]:
-    """One colour per method, the same in every panel of a run's figures."""
-    return {name: PALETTE[i % len(PALETTE)] for i, name in enumerate(names)}
+FIXED_STYLES = [("#000000", "--"), ("#7b3294", "-."), ("#666666", ":")]  # expert, imitation, knowledge...
+
+
+def method_colors(names, methods: dict) -> dict[str, str]:
+    """One colour per method, the same in every panel of a run's figures; learners take the
+    colour-blind palette in order, fixed policies dark colours (drawn with their own dash styles)."""
+    learners = [n for n in names if n not in methods or methods[n].trains]
+    fixed = [n for n in names if n not in learners]
+    colors = {n: PALETTE[i % len(PALETTE)] for i, n in enumerate(learners)}
+    colors.update({n: FIXED_STYLES[i % len(FIXED_STYLES)][0] for i, n in enumerate(fixed)})
+    return colors
+
+
+def _dash(color: str) -> str:
+    return next((style for c, style in FIXED_STYLES if c == color), "--")
 
 
 def draw_learning_curves(ax, train: pd.DataFrame, evals: pd.DataFrame, methods: dict, colors: dict,
@@ -126,10 +139,11 @@ def draw_learning_curves(ax, train: pd.DataFrame, evals: pd.DataFrame, methods: 
         stack = np.stack([c[:length] for c in curves])
         mean, std = stack.mean(axis=0), stack.std(axis=0)
         x = np.arange(1, length + 1)
-        ax.plot(x, mean, color=colors[method], lw=1.5, label=f"{_label(methods, method)} (n={len(curves)})")
+        ax.plot(x, mean, color=colors[method], lw=1.5, zorder=3,  # above the flat lines
+                label=f"{_label(methods, method)} (n={len(curves)})")
         ax.fill_between(x, mean - std, mean + std, color=colors[method], alpha=0.18, lw=0)
     for method, g in evals.groupby("method", sort=False):
-        ax.axhline(g["true_return"].mean(), color=colors[method], ls="--", lw=1.3,
+        ax.axhline(g["true_return"].mean(), color=colors[method], ls=_dash(colors[method]), lw=1.3,
                    label=f"{_label(methods, method)} (mean of {len(g)} episodes)")
     ax.set_xlabel("Episode")
     ax.set_ylabel(f"Return ({SMOOTH}-episode moving average)")
@@ -142,9 +156,12 @@ def draw_noise(ax, evals: pd.DataFrame, setting: dict, methods: dict, colors: di
     phis = setting["noise"]
     names = [f"{setting['name']}_phi{phi:.2f}" for phi in phis]
     sub = evals[evals["setting"].isin(names)]
-    for method, g in sub.groupby("method", sort=False):
+    groups = list(sub.groupby("method", sort=False))
+    step = 0.15 * (min(np.diff(phis)) if len(phis) > 1 else 0.1) / max(len(groups), 1)
+    for i, (method, g) in enumerate(groups):
         stats = g.groupby("setting")["true_return"].agg(["mean", "std"]).reindex(names)
-        ax.errorbar(phis, stats["mean"], yerr=stats["std"], color=colors[method], marker="o", capsize=3, lw=1.5,
+        dodge = (i - (len(groups) - 1) / 2) * step  # side by side, so overlapping bars stay readable
+        ax.errorbar(np.asarray(phis) + dodge, stats["mean"], yerr=stats["std"], color=colors[method], marker="o", capsize=3, lw=1.5,
                     label=f"{_label(methods, method)} ({g['seed'].nunique()} seeds x "
                           f"{len(g) // max(g['seed'].nunique() * len(phis), 1)} rollouts)")
     ax.set_xlabel("Disturbance strength Phi (max |zeta_i|)")
@@ -261,7 +278,7 @@ def make_report(run_dir: Path, log=print) -> Path:
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
     suite = manifest["suite"]
-    colors = method_colors(dict.fromkeys(m for s in suite["settings"] for m in s["methods"]))
+    colors = method_colors(dict.fromkeys(m for s in suite["settings"] for m in s["methods"]), methods)
     lines = [
         f"# Report: suite `{suite['name']}`" + (" (smoke)" if manifest.get("smoke") else ""),
         "",
@@ -302,6 +319,14 @@ def make_report(run_dir: Path, log=print) -> Path:
                 lines += [f"Return under observation noise ({setting['noise_rollouts']} rollouts per trained "
                           "policy and Phi; mean ± std over all rollouts of all seeds):", "",
                           noise_table(noisy, setting, methods), ""]
+            if len(per_seed) and per_seed["seed"].nunique() > 1:
+                labels = {m: _label(methods, m) for m in per_seed["method"].unique()}
+                lines += ["Statistics over seeds (bootstrap CIs with a fixed random state):", "",
+                          metric_table(per_seed, labels), ""]
+                pairs = pairwise_table(per_seed, labels)
+                if pairs:
+                    lines += ["Each method against PPO (two-sided tests, Holm-corrected within the setting):", "",
+                              pairs, ""]
             checks = claims_checks(per_seed)
             if checks:
                 lines += ["Checks:", ""] + [f"- {c}" for c in checks] + [""]

@@ -55,7 +55,11 @@ def write_trial(run_dir: Path, trial_id: str, frame: pd.DataFrame) -> Path:
 
 
 def write_trial_error(run_dir: Path, trial_id: str, text: str) -> None:
-    atomic_write_bytes(run_dir / "trials" / f"{trial_id}.error", text.encode())
+    """Append this attempt's traceback: retries keep the history of every failed attempt."""
+    path = run_dir / "trials" / f"{trial_id}.error"
+    before = path.read_text() if path.exists() else ""
+    attempt = before.count("--- attempt ") + 1
+    atomic_write_bytes(path, (before + f"--- attempt {attempt}\n{text}").encode())
 
 
 def finished_trials(run_dir: Path) -> set[str]:

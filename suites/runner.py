@@ -22,6 +22,7 @@ from suites.registry import Method, Setting, Suite, load_hyperparams, load_metho
 from suites.trial import make_spec, run_trial, trial_id
 
 DEFAULT_ROOT = Path("results") / "runs"
+DEFAULT_CACHE = Path("results") / "cache"  # artifacts reused across runs (PPO-finetune's pre-training)
 STEPS_PER_SECOND = 20_000  # measured PPO throughput on one core of the 2-core machine, for estimates
 
 
@@ -239,7 +240,8 @@ def start_ray(num_cpus: int | None, address: str | None) -> None:
 
 
 def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address: str | None = None,
-            log=print, retries: int = 1, resume: bool = False) -> tuple[Path, list[str]]:
+            log=print, retries: int = 1, resume: bool = False,
+            cache_dir: Path | None = None) -> tuple[Path, list[str]]:
     """Run every trial of the plan; returns the run folder and the ids of failed trials.
 
     ``resume``: ``run_dir`` holds an interrupted run of the same plan; finished trials (their
@@ -277,9 +279,12 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
         manifest["status"] = "running"
         results.write_manifest(run_dir, manifest)
         artifacts = prepare_artifacts(the_plan, run_dir, log=log)
+        cache = Path(cache_dir or DEFAULT_CACHE).resolve()
         specs = [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.params,
-                           *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts)
+                           *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts,
+                           cache_dir=cache)
                  for t in the_plan.trials]
+        manifest["cache_dir"] = str(cache)
         manifest["trials"] = {
             s["trial_id"]: {"method": s["method"], "setting": s["setting"], "seed": s["seed"],
                             "episodes": s["episodes"], "params": s["params"],

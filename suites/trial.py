@@ -44,7 +44,7 @@ def trial_id(setting: str, method: str, seed: int) -> str:
 
 def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seed: int, episodes: int,
               params: dict, demos_path: Path | None, knowledge_path: Path | None,
-              noise_rollouts: int | None = None) -> dict:
+              noise_rollouts: int | None = None, cache_dir: Path | None = None) -> dict:
     """Everything a worker needs, as plain data (it crosses process and machine boundaries)."""
     return {
         "trial_id": trial_id(setting.name, method.name, seed),
@@ -62,6 +62,7 @@ def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seed:
         "params": params,
         "demos_path": None if demos_path is None else str(demos_path),
         "knowledge_path": None if knowledge_path is None else str(knowledge_path),
+        "cache_dir": str(cache_dir or Path(run_dir) / "artifacts"),
     }
 
 
@@ -92,14 +93,31 @@ def _locked(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def _code_hash() -> str:
+    """The learner's source: a cached pre-training is reused only by the code that made it."""
+    import hashlib
+
+    import baselines.mlp
+    import baselines.ppo
+
+    digest = hashlib.sha256()
+    for module in (baselines.ppo, baselines.mlp):
+        digest.update(Path(module.__file__).read_bytes())
+    return digest.hexdigest()[:12]
+
+
 def pretrained_state(spec: dict, task) -> dict:
-    """PPO trained in the source MDP: once per (inputs, seed), shared by the settings that need it."""
+    """PPO trained in the source MDP, once per (inputs, seed, code), in the cache shared across runs.
+
+    Settings that share a source MDP (pole length and cart mass both start from the default
+    CartPole) and later runs or resumed runs load it instead of training again.
+    """
     import torch
 
     method, setting = spec["method"], spec["setting"]
     key = key_of("pretrain", task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"],
-                 spec["seed"])
-    path = Path(spec["run_dir"]) / "artifacts" / "pretrained" / f"ppo-{key}.pt"
+                 spec["seed"], _code_hash())
+    path = Path(spec["cache_dir"]) / "pretrained" / f"ppo-{key}.pt"
     with _locked(path.with_suffix(".lock")):  # a second trial with the same key waits, then loads
         if not path.exists():
             agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), spec["seed"])

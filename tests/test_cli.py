@@ -106,3 +106,18 @@ def test_resume_with_a_corrupt_demonstration_file(tmp_path):
     out = cli("run", "normal", "--smoke", "--resume", str(tmp_path), "--num-cpus", "1")
     assert out.returncode == 2, out.stdout + out.stderr
     assert demo.name in out.stderr and "truncated or corrupt" in out.stderr
+
+
+def test_resume_with_a_corrupt_knowledge_module(tmp_path):
+    from suites.registry import load_suite
+    from suites.runner import plan, prepare_artifacts
+    from suites.results import RUN_FORMAT, write_manifest
+
+    the_plan = plan(load_suite("normal"), smoke=True)
+    prepare_artifacts(the_plan, tmp_path, log=lambda *_: None)
+    write_manifest(tmp_path, {"run_format": RUN_FORMAT, "plan": the_plan.key()})
+    module = next((tmp_path / "artifacts").glob("knowledge-*.json"))
+    module.write_text('{"module": ')
+    out = cli("run", "normal", "--smoke", "--resume", str(tmp_path), "--num-cpus", "1")
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert module.name in out.stderr and "not a readable knowledge module" in out.stderr

@@ -75,6 +75,8 @@ def test_bad_method_definitions(tmp_path):
     assert "m.guide" in error_of(load_methods, path) and "allowed: none, switch, concat" in error_of(load_methods, path)
     path = write(tmp_path, '[m]\nlearner = "ppo"\nparams = { lr = "fast" }\n', "methods.toml")
     assert "m.params.lr" in error_of(load_methods, path)
+    path = write(tmp_path, '[m]\nlearner = "ppo"\nparams = { lr = -0.1 }\n', "methods.toml")
+    assert "m.params" in error_of(load_methods, path) and "lr = -0.1 is out of range" in error_of(load_methods, path)
     path = write(tmp_path, '[m]\nlearner = "ppo"\nparams = { timeout = "never" }\n', "methods.toml")
     assert "timeout" in error_of(load_methods, path)
     path = write(tmp_path, '[m]\nlearner = "expert"\nguide = "switch"\n', "methods.toml")

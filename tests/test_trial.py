@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 
 from suites import results
+from suites.artifacts import ArtifactError
 from suites.registry import load_suite
 from suites.runner import plan, prepare_artifacts
 from suites.trial import make_spec, run_trial
@@ -58,10 +59,12 @@ def test_same_seed_gives_identical_records(prepared, tmp_path):
 def test_failing_trial_writes_its_error_and_raises(prepared, tmp_path):
     spec = spec_for(prepared, "rlbnk_switch", run_dir=tmp_path)
     spec["knowledge_path"] = str(tmp_path / "missing.json")
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(ArtifactError):
         run_trial(spec)
+    with pytest.raises(ArtifactError):
+        run_trial(spec)  # a retry appends its own traceback
     error = (tmp_path / "trials" / f"{spec['trial_id']}.error").read_text()
-    assert "FileNotFoundError" in error
+    assert "ArtifactError" in error and "--- attempt 1" in error and "--- attempt 2" in error
     assert not (tmp_path / "trials" / f"{spec['trial_id']}.parquet").exists()
 
 
@@ -97,12 +100,22 @@ def test_generalization_learns_in_the_target_with_source_knowledge(tmp_path):
 
 
 def test_ppo_finetune_pretrains_once_per_seed_and_reuses_it(tmp_path):
-    specs = planned("generalization", tmp_path, method="ppo_finetune")
+    specs = planned("generalization", tmp_path / "run1", method="ppo_finetune")
     assert len(specs) == 2  # pole_length and cart_mass share the source MDP
+    cache = tmp_path / "cache"
     for spec in specs:
+        spec["cache_dir"] = str(cache)
         run_trial(spec)
-    pretrained = list((tmp_path / "artifacts" / "pretrained").glob("*.pt"))
+    pretrained = list((cache / "pretrained").glob("*.pt"))
     assert len(pretrained) == 1
+    stamp = pretrained[0].stat().st_mtime_ns
+    again = planned("generalization", tmp_path / "run2", method="ppo_finetune")[0]  # a second run
+    again["cache_dir"] = str(cache)
+    run_trial(again)
+    assert pretrained[0].stat().st_mtime_ns == stamp  # loaded, not trained again
+    first = pd.read_parquet(tmp_path / "run1" / "trials" / f"{again['trial_id']}.parquet")
+    second = pd.read_parquet(tmp_path / "run2" / "trials" / f"{again['trial_id']}.parquet")
+    assert first["true_return"].tolist() == second["true_return"].tolist()
 
 
 def test_noise_setting_adds_evaluation_rows_per_phi(tmp_path):
@@ -113,3 +126,23 @@ def test_noise_setting_adds_evaluation_rows_per_phi(tmp_path):
     assert sorted(evals["setting"].unique()) == [f"noise_phi{p:.2f}" for p in (0.1, 0.2, 0.3, 0.4, 0.5)]
     assert (evals.groupby("setting").size() == spec["setting"]["noise_rollouts"]).all()
     assert (frame[frame["phase"] == "train"]["setting"] == "noise").all()
+
+
+@pytest.mark.slow
+def test_a_failing_trial_is_retried_marked_failed_and_the_others_finish(tmp_path):
+    import dataclasses
+
+    from suites.runner import Plan, execute
+
+    the_plan = plan(load_suite("normal"), seeds=1, episodes=5, smoke=True)
+    good = next(t for t in the_plan.trials if t.method.name == "ppo")
+    bad = dataclasses.replace(good, params={**good.params, "eps_clip": float("nan")})  # PPOConfig refuses it
+    bad = dataclasses.replace(bad, method=dataclasses.replace(bad.method, name="ppo_broken"))
+    broken_plan = Plan(the_plan.suite, the_plan.seeds, True, (good, bad), 5)
+    run_dir, failed = execute(broken_plan, tmp_path / "run", num_cpus=2, log=lambda *_: None, retries=1)
+    assert failed == [bad.id]
+    error = (run_dir / "trials" / f"{bad.id}.error").read_text()
+    assert error.count("--- attempt ") == 2 and "eps_clip" in error  # first try + one retry
+    assert (run_dir / "trials" / f"{good.id}.parquet").exists()
+    manifest = results.read_manifest(run_dir)
+    assert manifest["status"] == "finished with failures" and manifest["failed_trials"] == [bad.id]
