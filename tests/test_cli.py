@@ -58,8 +58,9 @@ def test_smoke_run_end_to_end(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     assert "[  1/" in out.stdout and "ETA" in out.stdout  # progress lines, not Ray's logs
     records = pd.read_parquet(run_dir / "records.parquet")
-    assert set(records["method"]) == {"ppo", "rlbnk_switch", "rlbnk_concat", "expert", "knowledge",
+    assert set(records["method"]) == {"ppo", "rlbnk_switch", "rlbnk_concat", "dqfd", "bc", "expert", "knowledge",
                                       "rlbnk_switch_table2"}
+    assert set(records["setting"]) == {"cartpole", "catcher", "flappybird"}
     assert len(pd.read_csv(run_dir / "records.csv")) == len(records)
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["status"] == "finished" and manifest["failed_trials"] == []

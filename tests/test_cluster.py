@@ -80,4 +80,4 @@ def test_run_on_an_existing_cluster(cluster, tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     assert "on 1 CPUs" in out.stdout  # the cluster's resources, not this machine's
     records = pd.read_parquet(tmp_path / "run" / "records.parquet")
-    assert records["method"].nunique() == 6
+    assert records["method"].nunique() == 8 and records["setting"].nunique() == 3
