@@ -28,8 +28,15 @@ def _positive_int(text: str) -> int:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad arguments are one line (which argument, what is allowed) and exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {self.prog}: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m suites", description="RLBNK reproduction suite")
+    parser = _Parser(prog="python -m suites", description="RLBNK reproduction suite")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sub.add_parser("list", help="list suites, their settings and methods")

@@ -208,6 +208,16 @@ def group_figure(group: str, settings: list[dict], records: pd.DataFrame, method
     return f"{stem}.png"
 
 
+def niw_lines(table, shown: set[str]) -> list[str]:
+    """The NIW table (the paper's Tables 2-4 shape), once per setting: modules fitted on the same
+    demonstrations share it."""
+    text = table.to_markdown()
+    if text in shown:
+        return ["NIW per threshold: the same table as above (same demonstrations).", ""]
+    shown.add(text)
+    return ["NIW per threshold (argmax in bold; the paper's Tables 2-4 shape):", "", text, ""]
+
+
 def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict) -> list[str]:
     used: dict[str, list[str]] = {}
     for info in manifest.get("trials", {}).values():
@@ -215,7 +225,8 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
             used.setdefault(info["knowledge"], [])
             if info["method"]["name"] not in used[info["knowledge"]]:
                 used[info["knowledge"]].append(info["method"]["name"])
-    lines = []
+    lines: list[str] = []
+    shown: set[str] = set()
     for name, users in sorted(used.items()):
         path = run_dir / "artifacts" / name
         if not path.exists():
@@ -231,10 +242,7 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
             f"{summary['combinations_total']}; max p > {summary['switch_threshold']:g} on "
             f"{summary['coverage_on_demos']:.0%} of demonstration states.",
             "",
-            "NIW per threshold (argmax in bold; the paper's Table 2 shape):",
-            "",
-            niw_table.to_markdown(),
-            "",
+            *niw_lines(niw_table, shown),
             "What the module knows (concepts -> action confidence, demonstration states seen):",
             "",
             module.explain_markdown(),
