@@ -18,12 +18,13 @@ from pathlib import Path
 
 from suites import results
 from suites.artifacts import build_demos, build_knowledge
-from suites.registry import Method, Setting, Suite, load_hyperparams, load_methods
+from suites.registry import Method, Setting, Suite, load_hyperparams, load_methods, load_tasks
 from suites.trial import make_spec, run_trial, trial_id
 
 DEFAULT_ROOT = Path("results") / "runs"
 DEFAULT_CACHE = Path("results") / "cache"  # artifacts reused across runs (PPO-finetune's pre-training)
 STEPS_PER_SECOND = 20_000  # measured PPO throughput on one core of the 2-core machine, for estimates
+SMOKE_DQFD_PRETRAIN = 200  # pre-training updates of DQfD in a smoke run (the real default: 2000)
 
 
 class RunError(Exception):
@@ -57,8 +58,6 @@ class Plan:
 
     def describe(self) -> str:
         """The trial grid and a cost estimate (upper bound: every episode at the step limit)."""
-        from suites.registry import load_tasks
-
         tasks = load_tasks()
         lines = [f"suite {self.suite.name}: {len(self.trials)} trials, seeds {list(self.seeds)}"
                  + (" (smoke)" if self.smoke else "")]
@@ -94,7 +93,7 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
             if smoke and method.learner in ("ppo", "ppo_finetune"):
                 params.update(suite.smoke_params)
             if smoke and method.learner == "dqfd":
-                params["pretrain_steps"] = min(params.get("pretrain_steps", 2000), 200)
+                params["pretrain_steps"] = min(params.get("pretrain_steps", SMOKE_DQFD_PRETRAIN), SMOKE_DQFD_PRETRAIN)
             if smoke:
                 method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget),
                                              pretrain_episodes=min(method.pretrain_episodes, budget))
@@ -129,8 +128,6 @@ def prepare_artifacts(the_plan: Plan, run_dir: Path, log=print) -> dict[tuple[st
     from the setting's source MDP, so a generalization setting's knowledge is never refitted in
     the target MDP.
     """
-    from suites.registry import load_tasks
-
     tasks = load_tasks()
     art_dir = run_dir / "artifacts"
     art_dir.mkdir(parents=True, exist_ok=True)

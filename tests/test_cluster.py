@@ -1,7 +1,6 @@
 """The runner on an existing Ray cluster: a local `ray start --head`, stopped by PID afterwards."""
 
 import os
-import signal
 import socket
 import shutil
 import subprocess
@@ -12,6 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from processes import kill_session
 
 ROOT = Path(__file__).resolve().parent.parent
 RAY = Path(sys.executable).parent / "ray"
@@ -21,18 +21,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def session_pids(sid):
-    pids = []
-    for name in os.listdir("/proc"):
-        if name.isdigit():
-            try:
-                if os.getsid(int(name)) == sid:
-                    pids.append(int(name))
-            except (ProcessLookupError, PermissionError):
-                pass
-    return pids
 
 
 @pytest.fixture()
@@ -57,17 +45,7 @@ def cluster():
         time.sleep(2)
         yield f"127.0.0.1:{port}"
     finally:
-        for _ in range(50):  # every process of the head's session, by PID
-            pids = session_pids(head.pid)
-            if not pids:
-                break
-            for pid in pids:
-                try:
-                    os.kill(pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-            time.sleep(0.1)
-        head.wait(timeout=30)
+        kill_session(head)  # every process of the head's session, by PID
         shutil.rmtree(temp_dir, ignore_errors=True)
 
 

@@ -2,7 +2,6 @@
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -11,6 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from processes import kill_session
 from suites import results
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -22,33 +22,6 @@ def start(*args):
     # own session: killing the group also kills the Ray processes the driver started
     return subprocess.Popen([sys.executable, "-m", "suites", *args], cwd=ROOT, env=env, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
-def session_pids(sid):
-    pids = []
-    for name in os.listdir("/proc"):
-        if name.isdigit():
-            try:
-                if os.getsid(int(name)) == sid:
-                    pids.append(int(name))
-            except (ProcessLookupError, PermissionError):
-                pass
-    return pids
-
-
-def kill_group(proc):
-    """SIGKILL the driver and every process of its session (Ray workers have their own groups)."""
-    for _ in range(50):
-        pids = session_pids(proc.pid)
-        if not pids:
-            break
-        for pid in pids:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        time.sleep(0.1)
-    proc.wait(timeout=30)
 
 
 def records(run_dir):
@@ -63,7 +36,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     try:
         assert full.wait(timeout=600) == 0, full.stdout.read()
     finally:
-        kill_group(full)
+        kill_session(full)
 
     broken_dir = tmp_path / "broken"
     broken = start(*ARGS, "--out", str(broken_dir))
@@ -72,7 +45,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
         while time.time() < deadline and len(list((broken_dir / "trials").glob("*.parquet"))) < 2:
             time.sleep(0.05)
     finally:
-        kill_group(broken)
+        kill_session(broken)
     kept = {p.name: p.stat().st_mtime_ns for p in (broken_dir / "trials").glob("*.parquet")}
     assert len(kept) >= 2
     assert not (broken_dir / "records.parquet").exists()  # the driver died before gathering
@@ -82,7 +55,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     try:
         out, _ = resumed.communicate(timeout=600)
     finally:
-        kill_group(resumed)
+        kill_session(resumed)
     assert resumed.returncode == 0, out
     assert f"{len(kept)} finished trials kept" in out
 
