@@ -158,16 +158,12 @@ def set_blas_threads() -> None:
 
     OpenBLAS threads the update's (192 x 64) @ (64 x 64) products over both cores; with other trials
     on the machine its spinning threads cut throughput by up to 10x (measured: ~200 instead of ~2000
-    env steps/s). threadpoolctl comes with scikit-learn (a pgmpy dependency); without it nothing is
-    changed (set OPENBLAS_NUM_THREADS=1 instead).
+    env steps/s).
     """
     global _BLAS_LIMIT
     if _BLAS_LIMIT is None:
-        try:
-            from threadpoolctl import threadpool_limits
-        except ImportError:  # pragma: no cover
-            _BLAS_LIMIT = False
-            return
+        from threadpoolctl import threadpool_limits
+
         _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")  # applied now, kept for the process
 
 

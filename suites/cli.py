@@ -57,8 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--cache-dir", type=Path, help="artifacts reused across runs (default results/cache)")
     run.add_argument("--no-report", action="store_true", help="skip the report at the end")
 
-    report = sub.add_parser("report", help="regenerate figures and tables from a run folder")
-    report.add_argument("run_dir", type=Path)
+    report = sub.add_parser("report", help="regenerate figures and tables from run folders (each its own report)")
+    report.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR")
 
     board = sub.add_parser("leaderboard", help="rank methods per setting over one or more run folders")
     board.add_argument("run_dirs", type=Path, nargs="+")
@@ -132,9 +132,11 @@ def cmd_run(args) -> int:
 def cmd_report(args) -> int:
     from suites.report import make_report
 
-    if not args.run_dir.is_dir():
-        raise RunDirError(f"{args.run_dir}: no such run folder")
-    make_report(args.run_dir)
+    for run_dir in args.run_dirs:
+        if not run_dir.is_dir():
+            raise RunDirError(f"{run_dir}: no such run folder")
+    for run_dir in args.run_dirs:
+        make_report(run_dir)
     return 0
 
 

@@ -122,3 +122,24 @@ def test_resume_with_a_corrupt_knowledge_module(tmp_path):
     out = cli("run", "normal", "--smoke", "--resume", str(tmp_path), "--num-cpus", "1")
     assert out.returncode == 2, out.stdout + out.stderr
     assert module.name in out.stderr and "not a readable knowledge module" in out.stderr
+
+
+@pytest.mark.slow
+def test_smoke_run_of_every_suite(tmp_path):
+    """`all` includes every suite: each setting of each suite runs through the CLI at a tiny budget."""
+    from suites.registry import list_suites, load_suite
+
+    out = cli("run", "all", "--smoke", "--num-cpus", "2", "--out", str(tmp_path / "all"))
+    assert out.returncode == 0, out.stdout + out.stderr
+    records = pd.read_parquet(tmp_path / "all" / "records.parquet")
+    for name in list_suites():
+        for setting in load_suite(name).settings:
+            got = records[records["setting"] == setting.name]
+            assert set(got["method"]) == set(setting.methods), (name, setting.name)
+            for phi in setting.noise:
+                assert (records["setting"] == setting.noise_setting(phi)).any()
+    report = tmp_path / "all" / "report"
+    assert {"fig_normal.png", "fig_sparse_reward.png", "fig_generalization.png", "fig_noise.png"} <= {
+        p.name for p in report.iterdir()}
+    again = cli("report", str(tmp_path / "all"), str(tmp_path / "all"))  # several folders at once
+    assert again.returncode == 0, again.stderr
