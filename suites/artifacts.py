@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -24,19 +22,13 @@ from suites import demos as demo_files
 from suites.envs import make_env
 from suites.experts import load_expert
 from suites.registry import Method, Task
+from suites.results import atomic_write_bytes
 
 DEMO_SEED = 0  # one demonstration set per setting, shared by all seeds (as in the paper)
 
 
 def key_of(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:12]
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=1, sort_keys=True)
-    os.replace(tmp, path)
 
 
 def demo_expectation(task: Task, physics: dict, expert: str, n_pairs: int) -> dict:
@@ -66,8 +58,8 @@ def build_knowledge(task: Task, method: Method, demos_path: Path, out_dir: Path,
     if path.exists():
         load_knowledge(path)  # a damaged cached module is an error, not a silent reuse
         return path
-    table = niw_search(_features(task, demos.obs), task.physical_rank(demos.actions), task.niw_grid, list(task.features), task.n_actions,
-                       dict(zip(task.features, task.feature_labels)))
+    table = niw_search(_features(task, demos.obs), task.physical_rank(demos.actions), task.niw_grid,
+                       list(task.features), task.n_actions, dict(zip(task.features, task.feature_labels)))
     chosen = table.thresholds if method.thresholds == "niw" else task.paper_thresholds
     abstraction = _abstraction(task, [chosen[f] for f in task.features])
     module = KnowledgeModule.fit(abstraction, demos.obs, demos.actions, task.n_actions,
@@ -84,7 +76,8 @@ def build_knowledge(task: Task, method: Method, demos_path: Path, out_dir: Path,
         "max_p_seen": sorted(np.round(module.table[seen].max(axis=1), 3).tolist(), reverse=True),
         "demos_sha256": demos.meta["sha256"],
     }
-    write_json_atomic(path, {"niw": table.to_dict(), "module": module.to_dict(), "summary": summary})
+    data = {"niw": table.to_dict(), "module": module.to_dict(), "summary": summary}
+    atomic_write_bytes(path, json.dumps(data, indent=1, sort_keys=True).encode())
     log(f"knowledge module ({method.estimator}, {method.thresholds} thresholds {summary['thresholds']}): "
         f"{summary['combinations_seen']}/{summary['combinations_total']} concept combinations seen, "
         f"max p > {method.threshold} on {summary['coverage_on_demos']:.0%} of demonstration states")

@@ -9,9 +9,8 @@ Loading checks all of it and fails with one line naming the file and the problem
 from __future__ import annotations
 
 import hashlib
+import io
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +18,8 @@ from typing import Callable
 
 import gymnasium as gym
 import numpy as np
+
+from suites.results import atomic_write_bytes
 
 FORMAT_VERSION = 1
 ARRAYS = ("obs", "actions", "rewards", "next_obs", "terminated", "truncated")
@@ -101,16 +102,9 @@ def collect(policy: Callable[[np.ndarray], int], env: gym.Env, n_pairs: int, see
 
 def save(demos: Demonstrations, path: str | Path) -> None:
     """Write atomically (temp file + rename), so a crash never leaves a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, meta=np.array(json.dumps(demos.meta, sort_keys=True)), **demos.arrays())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    buffer = io.BytesIO()
+    np.savez(buffer, meta=np.array(json.dumps(demos.meta, sort_keys=True)), **demos.arrays())
+    atomic_write_bytes(Path(path), buffer.getvalue())
 
 
 def load(path: str | Path, expect: dict | None = None) -> Demonstrations:

@@ -12,17 +12,14 @@ from typing import Callable
 import gymnasium as gym
 import numpy as np
 
+from suites.envs.cartpole import set_physics
 from suites.envs.wrappers import uniform_noise
 
 
 def make_vector_cartpole(n: int, physics: dict, max_episode_steps: int):
     envs = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point",
                         max_episode_steps=max_episode_steps)
-    core = envs.unwrapped
-    core.length = physics.get("pole_length", 1.0) / 2.0
-    core.masscart = physics.get("cart_mass", 1.0)
-    core.total_mass = core.masspole + core.masscart
-    core.polemass_length = core.masspole * core.length
+    set_physics(envs.unwrapped, **physics)
     return envs
 
 

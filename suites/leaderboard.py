@@ -18,7 +18,7 @@ import pandas as pd
 from suites import stats
 from suites.html import markdown_to_html
 from suites.registry import TRAINING_LEARNERS, load_methods, load_tasks
-from suites.report import per_seed_evals, per_seed_metrics
+from suites.report import noise_names, per_seed_evals, per_seed_metrics
 from suites.results import RunDirError, read_manifest, read_records
 
 N_BOOT = 2000
@@ -34,7 +34,7 @@ def collect(run_dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
         records = read_records(run_dir)
         machine = manifest.get("machine", {})
         for setting in manifest["suite"]["settings"]:
-            names = [setting["name"]] + [f"{setting['name']}_phi{p:.2f}" for p in setting.get("noise", [])]
+            names = [setting["name"]] + noise_names(setting)
             for name in names:
                 sub = records[records["setting"] == name]
                 if sub.empty:

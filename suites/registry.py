@@ -281,6 +281,11 @@ def load_hyperparams(learner: str = "ppo") -> dict[str, dict]:
 
 
 # ---------------------------------------------------------------------------------------------- suites
+def noise_setting_name(setting: str, phi: float) -> str:
+    """The setting name of a noise setting's evaluation rows at one noise level."""
+    return f"{setting}_phi{phi:.2f}"
+
+
 @dataclass(frozen=True)
 class Setting:
     """One experimental condition: a task, the MDP the agent learns in, and how it is measured.
@@ -304,7 +309,7 @@ class Setting:
 
     def noise_setting(self, phi: float) -> str:
         """The setting name of the evaluation rows at one noise level."""
-        return f"{self.name}_phi{phi:.2f}"
+        return noise_setting_name(self.name, phi)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from suites.artifacts import load_knowledge  # noqa: E402
 from suites.claims import evaluate_claims, load_claims, verdict_markdown  # noqa: E402
 from suites.html import markdown_to_html  # noqa: E402
 from suites.report_stats import metric_table, pairwise_table  # noqa: E402
-from suites.registry import load_methods, load_tasks  # noqa: E402
+from suites.registry import load_methods, load_tasks, noise_setting_name  # noqa: E402
 from suites.results import read_manifest, read_records  # noqa: E402
 
 SMOOTH = 10  # episodes in the moving average drawn in the figures
@@ -151,10 +151,15 @@ def draw_learning_curves(ax, train: pd.DataFrame, evals: pd.DataFrame, methods: 
     ax.grid(alpha=0.3)
 
 
+def noise_names(setting: dict) -> list[str]:
+    """The evaluation-row settings of a (manifest) setting's noise levels, in Phi order."""
+    return [noise_setting_name(setting["name"], phi) for phi in setting.get("noise", [])]
+
+
 def draw_noise(ax, evals: pd.DataFrame, setting: dict, methods: dict, colors: dict) -> None:
     """Figure 10: return vs Phi, mean +- std over all rollouts (of every seed) per method."""
     phis = setting["noise"]
-    names = [f"{setting['name']}_phi{phi:.2f}" for phi in phis]
+    names = noise_names(setting)
     sub = evals[evals["setting"].isin(names)]
     groups = list(sub.groupby("method", sort=False))
     step = 0.15 * (min(np.diff(phis)) if len(phis) > 1 else 0.1) / max(len(groups), 1)
@@ -170,12 +175,11 @@ def draw_noise(ax, evals: pd.DataFrame, setting: dict, methods: dict, colors: di
     ax.grid(alpha=0.3)
 
 
-def save_figure(fig, out: Path, stem: str) -> list[str]:
+def save_figure(fig, out: Path, stem: str) -> None:
     """PNG and PDF, without timestamps, so the same records give the same files."""
     fig.savefig(out / f"{stem}.png", metadata={"Software": None})
     fig.savefig(out / f"{stem}.pdf", metadata={"Creator": None, "Producer": None, "CreationDate": None})
     plt.close(fig)
-    return [f"{stem}.png", f"{stem}.pdf"]
 
 
 def group_figure(group: str, settings: list[dict], records: pd.DataFrame, methods: dict, colors: dict,
@@ -185,8 +189,7 @@ def group_figure(group: str, settings: list[dict], records: pd.DataFrame, method
     panels = [("noise", s) for s in noise] + [("curves", s) for s in settings if not s.get("noise")]
     fig, axes = plt.subplots(1, len(panels), figsize=(max(5.4 * len(panels), 8.0), 5.0), dpi=110, squeeze=False)
     for ax, (kind, setting) in zip(axes[0], panels):
-        sub = records[records["setting"].str.startswith(setting["name"])] if kind == "noise" else \
-            records[records["setting"] == setting["name"]]
+        sub = records[records["setting"].isin(noise_names(setting) if kind == "noise" else [setting["name"]])]
         if kind == "noise":
             draw_noise(ax, sub[sub["phase"] == "eval"], setting, methods, colors)
         else:
@@ -272,7 +275,7 @@ def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
     for method, g in evals.groupby("method", sort=False):
         cells = []
         for phi in phis:
-            r = g[g["setting"] == f"{setting['name']}_phi{phi:.2f}"]["true_return"]
+            r = g[g["setting"] == noise_setting_name(setting["name"], phi)]["true_return"]
             cells.append(f"{r.mean():.1f} ± {r.std(ddof=0):.1f}" if len(r) else "-")
         lines.append(f"| {_label(methods, method)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -322,7 +325,7 @@ def make_report(run_dir: Path, log=print) -> Path:
             lines += [f"### Setting `{name}` ({setting.get('figure', '')})", "", describe_setting(setting), "",
                       summary_table(per_seed, evals, methods, task.solved_return), ""]
             if setting.get("noise"):
-                noisy = records[records["setting"].str.startswith(f"{name}_phi") & (records["phase"] == "eval")]
+                noisy = records[records["setting"].isin(noise_names(setting)) & (records["phase"] == "eval")]
                 all_metrics.append(per_seed_evals(noisy))
                 lines += [f"Return under observation noise ({setting['noise_rollouts']} rollouts per trained "
                           "policy and Phi; mean ± std over all rollouts of all seeds):", "",

@@ -32,7 +32,7 @@ from suites.artifacts import key_of, load_knowledge
 from suites.envs import make_env
 from suites.envs.wrappers import SparseReward, sparsify
 from suites.experts import load_expert
-from suites.registry import Method, Setting, config_class, load_tasks
+from suites.registry import Method, Setting, config_class, load_tasks, noise_setting_name
 
 EVAL_SEED_OFFSET = 10_000  # fixed-policy evaluations never replay the demonstration episodes (seed 0)
 NOISE_SEED_OFFSET = 20_000
@@ -174,7 +174,7 @@ def noise_rows(spec: dict, task, agent, start: float) -> list[dict]:
     for j, phi in enumerate(setting["noise"]):
         returns, lengths = noisy_returns(agent.act_batch, envs, phi, NOISE_SEED_OFFSET + 100 * spec["seed"] + j)
         steps = lengths.cumsum()
-        name = f"{setting['name']}_phi{phi:.2f}"
+        name = noise_setting_name(setting["name"], phi)
         wall = time.perf_counter() - start
         for i, (ret, length) in enumerate(zip(returns, lengths)):
             rows.append({"setting": name, "phase": "eval", "episode": i + 1, "env_steps": int(steps[i]),

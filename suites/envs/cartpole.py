@@ -15,12 +15,16 @@ def make_cartpole(pole_length: float = DEFAULT_POLE_LENGTH, cart_mass: float = D
     Only those two parameters change; gymnasium caches ``total_mass`` and ``polemass_length`` in
     ``__init__``, so they are recomputed here.
     """
+    env = gym.make("CartPole-v1", max_episode_steps=max_episode_steps, render_mode=render_mode)
+    set_physics(env.unwrapped, pole_length, cart_mass)
+    return env
+
+
+def set_physics(core, pole_length: float = DEFAULT_POLE_LENGTH, cart_mass: float = DEFAULT_CART_MASS) -> None:
+    """Set the physics of an unwrapped CartPole (single or numpy-vectorised: same attributes)."""
     if not pole_length > 0 or not cart_mass > 0:
         raise ValueError(f"pole_length and cart_mass must be positive, got {pole_length}, {cart_mass}")
-    env = gym.make("CartPole-v1", max_episode_steps=max_episode_steps, render_mode=render_mode)
-    core = env.unwrapped
     core.length = pole_length / 2.0
     core.masscart = cart_mass
     core.total_mass = core.masspole + core.masscart
     core.polemass_length = core.masspole * core.length
-    return env
