@@ -8,8 +8,10 @@ Two parts, both on the 2-core CI machine:
    - non-inferiority of jump-start and final return: the gate fails when the one-sided 95% Welch
      upper bound of (new - reference) lies below -margin * |reference mean| (the method is
      confidently worse by more than the margin; seed noise alone does not fail it);
-   - a throughput floor: the median env steps/s must stay above ``floor`` x the reference's
-     (a ratio, since machines differ and are shared).
+   - a throughput floor on *relative speed*: each trial's env steps/s divided by the rate of a fixed
+     calibration workload (:mod:`suites.calibration`) timed in the same worker just before and after
+     it. The median relative speed must stay above ``floor`` x the reference's. A machine that is
+     slower or busy slows the calibration alike, so only the learner's own slowdown fails it.
 
 ``--update`` writes the reference from this run instead of comparing (do it on purpose, after a
 change that is meant to change results, and commit the file).
@@ -29,7 +31,8 @@ from scipy import stats
 
 from suites.registry import CONFIG_DIR, load_suite, load_tasks
 from suites.report import per_seed_metrics
-from suites.results import read_records
+from suites.results import read_records, trial_info
+from suites.trial import trial_id
 
 GATE_FILE = CONFIG_DIR / "gate.toml"
 REFERENCE_DIR = Path(__file__).resolve().parent.parent / "results" / "reference"
@@ -52,9 +55,10 @@ class Comparison:
 
     def line(self) -> str:
         verdict = "ok  " if self.passed else "FAIL"
-        if self.metric == "steps_per_s":
+        if self.metric == "relative_speed":
             return (f"{verdict} {self.setting}/{self.method} {self.metric}: {self.new:,.0f} vs reference "
-                    f"{self.reference:,.0f} (ratio {self.bound:.2f}, floor {self.limit:.2f})")
+                    f"{self.reference:,.0f} env steps per calibration unit (ratio {self.bound:.2f}, "
+                    f"floor {self.limit:.2f})")
         return (f"{verdict} {self.setting}/{self.method} {self.metric}: {self.new:.1f} vs reference {self.reference:.1f} "
                 f"(95% upper bound of the difference {self.bound:+.1f}, must be >= {self.limit:+.1f})")
 
@@ -86,10 +90,16 @@ def compare(new: pd.DataFrame, ref: pd.DataFrame, margin: float = MARGIN,
             bound = welch_upper_bound(a, b)
             out.append(Comparison(setting, method, metric, float(b.mean()), float(a.mean()), bound, limit,
                                   bound >= limit))
-        ratio = float(n["steps_per_s"].median() / r["steps_per_s"].median())
-        out.append(Comparison(setting, method, "steps_per_s", float(r["steps_per_s"].median()),
-                              float(n["steps_per_s"].median()), ratio, floor, ratio >= floor))
+        ratio = float(n["relative_speed"].median() / r["relative_speed"].median())
+        out.append(Comparison(setting, method, "relative_speed", float(r["relative_speed"].median()),
+                              float(n["relative_speed"].median()), ratio, floor, ratio >= floor))
     return out
+
+
+def calibration_rate(info: dict | None) -> float:
+    """The mean of the calibration rates timed before and after a trial (NaN when not timed)."""
+    rates = [info[k] for k in ("calibration_before", "calibration_after") if info and k in info]
+    return float(np.mean(rates)) if rates else math.nan
 
 
 def gate_metrics(run_dir: Path) -> pd.DataFrame:
@@ -101,7 +111,11 @@ def gate_metrics(run_dir: Path) -> pd.DataFrame:
         sub = records[(records["setting"] == setting.name) & (records["phase"] == "train")]
         per_seed = per_seed_metrics(sub, tasks[setting.task].solved_return)
         per_seed.insert(0, "setting", setting.name)
-        frames.append(per_seed[["setting", "method", "seed", "jump_start", "final", "steps_per_s"]])
+        per_seed["calibration"] = [calibration_rate(trial_info(run_dir, trial_id(setting.name, m, s)))
+                                   for m, s in zip(per_seed["method"], per_seed["seed"])]
+        per_seed["relative_speed"] = per_seed["steps_per_s"] / per_seed["calibration"]
+        frames.append(per_seed[["setting", "method", "seed", "jump_start", "final", "steps_per_s", "calibration",
+                                "relative_speed"]])
     return pd.concat(frames, ignore_index=True)
 
 
@@ -120,7 +134,7 @@ def run_check(update: bool = False, num_cpus: int | None = None, log=print) -> i
         log(f"ok   smoke: {len(plan(load_suite('all'), smoke=True).trials)} trials of every suite ran")
         gate = load_suite("gate", GATE_FILE)
         log(f"gate 2/2: {gate.description}")
-        run_dir, failed = execute(plan(gate), tmp / "gate", num_cpus=num_cpus, log=lambda line: None)
+        run_dir, failed = execute(plan(gate), tmp / "gate", num_cpus=num_cpus, log=lambda line: None, calibrate=True)
         if failed:
             log(f"FAIL gate run: {len(failed)} trial(s) failed: {', '.join(failed)}")
             return 1
@@ -131,14 +145,21 @@ def run_check(update: bool = False, num_cpus: int | None = None, log=print) -> i
         REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
         new.to_csv(ref_file, index=False, float_format="%.6g")
         (REFERENCE_DIR / "gate.json").write_text(json.dumps(
-            {"git": manifest.get("git"), "machine": manifest.get("machine"), "packages": manifest.get("packages"),
+            {"git": manifest.get("git"), "machine": manifest.get("machine"), "compute": manifest.get("compute"),
+             "packages": manifest.get("packages"), "lock_sha256": manifest.get("environment", {}).get("lock_sha256"),
              "margin": MARGIN, "throughput_floor": THROUGHPUT_FLOOR}, indent=1, sort_keys=True) + "\n")
         log(f"reference written: {ref_file} ({len(new)} rows); commit it")
         return 0
     if not ref_file.exists():
         log(f"FAIL no reference at {ref_file}: run `python -m suites check --update` once and commit it")
         return 1
-    results = compare(new, pd.read_csv(ref_file))
+    try:
+        reference = pd.read_csv(ref_file)
+        results = compare(new, reference)
+    except (ValueError, KeyError) as exc:  # pandas' parser errors are ValueErrors; a missing column a KeyError
+        log(f"FAIL the reference {ref_file} is unreadable ({type(exc).__name__}: {exc}); "
+            "`python -m suites check --update` rewrites it")
+        return 1
     for c in results:
         log(c.line())
     failed = [c for c in results if not c.passed]

@@ -79,6 +79,7 @@ import pandas as pd
 from scipy import stats as _st
 
 from suites import stats
+from suites.registry import DefinitionError
 
 CLAIMS_PATH = Path(__file__).parent / "config" / "claims.toml"
 
@@ -98,7 +99,7 @@ COLUMNS = ["id", "kind", "text", "settings", "metric", "method", "baseline", "di
            "verdict", "detail"]
 
 
-class ClaimDefinitionError(ValueError):
+class ClaimDefinitionError(DefinitionError, ValueError):
     """A claims file that cannot be used; the message is one line naming file, claim, field and what is allowed."""
 
 

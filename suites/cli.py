@@ -12,10 +12,11 @@ from pathlib import Path
 
 from suites.artifacts import ArtifactError
 from suites.demos import DemoFileError
+from suites.raysession import RaySessionError
 from suites.registry import DefinitionError
-from suites.results import RunDirError
+from suites.results import RunDirError, check_writable
 
-USER_ERRORS = (DefinitionError, DemoFileError, RunDirError, ArtifactError)
+USER_ERRORS = (DefinitionError, DemoFileError, RunDirError, ArtifactError, RaySessionError)  # claims' errors too
 
 
 def _positive_int(text: str) -> int:
@@ -113,7 +114,7 @@ def cmd_run(args) -> int:
         print(the_plan.describe())
         return 0
     run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
-    print(f"suite {suite.name}: {len(the_plan.trials)} trials -> {run_dir}", flush=True)
+    _warn_drift()
     run_dir, failed = execute(the_plan, run_dir, num_cpus=args.num_cpus, address=args.address,
                               log=lambda line: print(line, flush=True), retries=args.retries,
                               resume=args.resume is not None, cache_dir=args.cache_dir)
@@ -129,20 +130,36 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _warn_drift() -> None:
+    from suites.provenance import drift_warning, package_drift
+
+    warning = drift_warning(package_drift())
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
+
+
+def _run_folders(run_dirs: list[Path]) -> None:
+    for d in run_dirs:
+        if not d.is_dir():
+            raise RunDirError(f"{d}: no such run folder")
+
+
 def cmd_report(args) -> int:
     from suites.report import make_report
 
+    _run_folders(args.run_dirs)
     for run_dir in args.run_dirs:
-        if not run_dir.is_dir():
-            raise RunDirError(f"{run_dir}: no such run folder")
+        check_writable(run_dir / "report", "report folder")
     for run_dir in args.run_dirs:
         make_report(run_dir)
     return 0
 
 
 def cmd_expert(args) -> int:
+    from suites.experts import HERE
     from suites.experts.train import train_cartpole_expert
 
+    check_writable(HERE, "expert folder")
     train_cartpole_expert(seed=args.seed)
     return 0
 
@@ -162,18 +179,24 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "leaderboard":
             from suites.leaderboard import write_leaderboard
 
-            for d in args.run_dirs:
-                if not d.is_dir():
-                    raise RunDirError(f"{d}: no such run folder")
+            _run_folders(args.run_dirs)
+            check_writable(args.out, "--out")
             write_leaderboard(args.run_dirs, args.out)
             return 0
         if args.command == "check":
             from suites.check import run_check
 
+            _warn_drift()
             return run_check(update=args.update, num_cpus=args.num_cpus, log=lambda line: print(line, flush=True))
         return cmd_expert(args)
     except (*USER_ERRORS, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        # a file the command needs cannot be read or written (disk full, a folder turned read-only)
+        print(f"error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

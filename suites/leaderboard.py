@@ -30,7 +30,7 @@ def collect(run_dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
     tasks, methods = load_tasks(), load_methods()
     frames, costs = [], {}
     for run_dir in run_dirs:
-        manifest = read_manifest(run_dir)
+        manifest = read_manifest(run_dir, require=("suite",))
         records = read_records(run_dir)
         machine = manifest.get("machine", {})
         for setting in manifest["suite"]["settings"]:

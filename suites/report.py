@@ -23,7 +23,7 @@ from suites.claims import evaluate_claims, load_claims, verdict_markdown  # noqa
 from suites.html import markdown_to_html  # noqa: E402
 from suites.report_stats import metric_table, pairwise_table  # noqa: E402
 from suites.registry import load_methods, load_tasks, noise_setting_name  # noqa: E402
-from suites.results import read_manifest, read_records  # noqa: E402
+from suites.results import manifest_sha256, read_manifest, read_records  # noqa: E402
 
 SMOOTH = 10  # episodes in the moving average drawn in the figures
 JUMP_START_EPISODES, FINAL_EPISODES, SOLVED_WINDOW, SOLVED_WITHIN = 20, 50, 20, 200
@@ -257,9 +257,9 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
 VERDICTS = ("reproduced", "not reproduced", "inconclusive")
 
 
-def claim_verdicts(per_seed: pd.DataFrame) -> pd.DataFrame:
+def claim_verdicts(per_seed: pd.DataFrame, claims: list | None = None) -> pd.DataFrame:
     """Verdicts of every registered claim; each figure (id prefix) is its own Holm family."""
-    claims = load_claims()
+    claims = load_claims() if claims is None else claims
     cols = ["setting", "method", "seed"]
     frame = per_seed.dropna(subset=["seed"]) if len(per_seed) else pd.DataFrame(columns=cols)
     families: dict[str, list] = {}
@@ -267,6 +267,41 @@ def claim_verdicts(per_seed: pd.DataFrame) -> pd.DataFrame:
         families.setdefault(claim.id.split("-")[0], []).append(claim)
     tables = [evaluate_claims(frame, family) for family in families.values()]
     return pd.concat(tables, ignore_index=True)
+
+
+# The README's results table: (setting, metric, row label) x methods, mean ± std over seeds.
+HEADLINE_METHODS = ("ppo", "rlbnk_switch", "rlbnk_switch_table2", "rlbnk_concat", "dqfd")
+HEADLINE_ROWS = (("cartpole", "jump_start", "CartPole jump-start"), ("cartpole", "final", "CartPole final"),
+                 ("catcher", "final", "Catcher final"), ("flappybird", "final", "FlappyBird final"),
+                 ("sparse_T100", "final", "sparse T=100 final"), ("pole_length", "final", "pole 3 m final"),
+                 ("cart_mass", "final", "cart 10 kg final"))
+
+
+def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, methods: dict) -> str | None:
+    """The README's table, with where it came from; None when the run has none of its settings."""
+    rows = [r for r in HEADLINE_ROWS if r[0] in set(table.get("setting", ()))]
+    if not rows:
+        return None
+    cols = [m for m in HEADLINE_METHODS if m in set(table["method"])]
+    lines = ["| setting | " + " | ".join(_label(methods, m) for m in cols) + " |", "|---|" + "---|" * len(cols)]
+    for setting, metric, label in rows:
+        sub = table[table["setting"] == setting]
+        episodes = sub.loc[sub["method"] == "ppo", "episodes"].max() if "episodes" in sub else float("nan")
+        label += f" ({int(episodes)} ep.)" if metric == "final" and episodes == episodes else ""
+        cells = []
+        for m in cols:
+            own = sub.loc[sub["method"] == m]
+            cells.append(_mean_std(own[metric]) + (f" ({int(own['episodes'].max())} ep.)" if metric == "final"
+                                                   and len(own) and own["episodes"].max() != episodes else ""))
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    env = manifest.get("environment") or {}
+    lines += ["", f"Mean ± std over seeds {manifest.get('seeds')}; jump-start = first {JUMP_START_EPISODES} episodes, "
+              f"final = last {FINAL_EPISODES}. Run: suite `{manifest['suite']['name']}`, commit "
+              f"`{(manifest.get('git') or {}).get('commit')}`, manifest sha256 `{manifest_hash[:16]}`, lock sha256 "
+              f"`{(env.get('lock_sha256') or '')[:16]}`, {len(env.get('differs') or {})} package(s) off the lock, "
+              f"on {(manifest.get('machine') or {}).get('cpu_model')} (torch kernels "
+              f"{(manifest.get('compute') or {}).get('torch_cpu_capability')})."]
+    return "\n".join(lines) + "\n"
 
 
 def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
@@ -284,8 +319,9 @@ def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
 def make_report(run_dir: Path, log=print) -> Path:
     run_dir = Path(run_dir)
     records = read_records(run_dir)
-    manifest = read_manifest(run_dir)
+    manifest = read_manifest(run_dir, require=("suite",))
     tasks, methods = load_tasks(), load_methods()
+    claims = load_claims()  # a broken claims file stops the report before it writes anything
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
     suite = manifest["suite"]
@@ -347,7 +383,10 @@ def make_report(run_dir: Path, log=print) -> Path:
             lines += knowledge_section(run_dir, manifest, name, methods)
     table = pd.concat(all_metrics, ignore_index=True) if all_metrics else pd.DataFrame()
     table.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
-    verdicts = claim_verdicts(table)
+    headline = headline_markdown(table, manifest, manifest_sha256(run_dir), methods)
+    if headline:
+        (out / "headline.md").write_text(headline)
+    verdicts = claim_verdicts(table, claims)
     verdicts.to_csv(out / "claims.csv", index=False, float_format="%.6g")
     ran = verdicts[verdicts["verdict"] != "not run"]
     claims_lines = ["## Claims", "",

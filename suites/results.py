@@ -2,6 +2,7 @@
 
     <run_dir>/manifest.json        resolved suite, versions, git commit, machine, seeds, trials, artifacts
     <run_dir>/trials/<id>.parquet  the records of one finished trial (written by the trial, atomically)
+    <run_dir>/trials/<id>.json     the worker it ran on (node, CPU, torch kernels, BLAS, threads)
     <run_dir>/trials/<id>.error    the traceback of a trial that failed
     <run_dir>/records.parquet      all trials' records, plus records.csv
     <run_dir>/artifacts/           shared demonstrations and knowledge modules
@@ -10,12 +11,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
-import platform
-import subprocess
 import tempfile
-from importlib import metadata
 from pathlib import Path
 
 import pandas as pd
@@ -23,7 +22,6 @@ import pandas as pd
 COLUMNS = ["suite", "setting", "method", "seed", "phase", "episode", "env_steps", "length", "true_return",
            "agent_return", "knowledge_share", "wall_time"]
 WALL_TIME_COLUMNS = ["wall_time"]  # the only fields allowed to differ between two runs of one seed
-PACKAGES = ["numpy", "scipy", "torch", "gymnasium", "pgmpy", "pandas", "pyarrow", "ray", "matplotlib", "seaborn"]
 
 
 RUN_FORMAT = 1  # bumped when the run folder's layout or the manifest's fields change
@@ -31,6 +29,37 @@ RUN_FORMAT = 1  # bumped when the run folder's layout or the manifest's fields c
 
 class RunDirError(Exception):
     """A run folder that cannot be read or written as asked."""
+
+
+def check_writable(folder: Path, what: str) -> None:
+    """Raise :class:`RunDirError` (one line) unless ``folder`` can be created and written.
+
+    Tries it for real (a read-only or virtual file system can refuse what the permission bits allow)
+    and removes whatever it made, so a refused run leaves nothing behind.
+    """
+    folder = Path(folder)
+    created: list[Path] = []
+    try:
+        missing, p = [], folder
+        while not p.exists():
+            missing.append(p)
+            p = p.parent
+        if not p.is_dir():
+            raise RunDirError(f"{what} {folder}: {p} is not a folder")
+        for d in reversed(missing):
+            d.mkdir()
+            created.append(d)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise RunDirError(f"{what} {folder}: cannot be created or written ({exc.strerror or exc})") from None
+    finally:
+        for d in reversed(created):
+            try:
+                d.rmdir()
+            except OSError:
+                pass
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -47,8 +76,12 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             os.unlink(tmp)
 
 
-def write_trial(run_dir: Path, trial_id: str, frame: pd.DataFrame) -> Path:
+def write_trial(run_dir: Path, trial_id: str, frame: pd.DataFrame, info: dict | None = None) -> Path:
+    """The trial's records, and before them its ``info`` (the worker it ran on): the parquet file
+    is what marks a trial finished, so it comes last."""
     path = run_dir / "trials" / f"{trial_id}.parquet"
+    if info is not None:
+        atomic_write_bytes(path.with_suffix(".json"), json.dumps(info, indent=1, sort_keys=True).encode())
     atomic_write_bytes(path, frame[COLUMNS].to_parquet(index=False))
     (run_dir / "trials" / f"{trial_id}.error").unlink(missing_ok=True)  # an earlier attempt's failure
     return path
@@ -60,6 +93,11 @@ def write_trial_error(run_dir: Path, trial_id: str, text: str) -> None:
     before = path.read_text() if path.exists() else ""
     attempt = before.count("--- attempt ") + 1
     atomic_write_bytes(path, (before + f"--- attempt {attempt}\n{text}").encode())
+
+
+def trial_info(run_dir: Path, trial_id: str) -> dict | None:
+    path = run_dir / "trials" / f"{trial_id}.json"
+    return json.loads(path.read_text()) if path.exists() else None
 
 
 def finished_trials(run_dir: Path) -> set[str]:
@@ -90,48 +128,29 @@ def read_records(run_dir: Path) -> pd.DataFrame:
         raise RunDirError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from None
 
 
-def read_manifest(run_dir: Path) -> dict:
+def read_manifest(run_dir: Path, require: tuple[str, ...] = ()) -> dict:
+    """The manifest of a run folder; ``require``: fields the caller needs (a one-line error if absent)."""
     path = run_dir / "manifest.json"
     if not path.exists():
         raise RunDirError(f"{run_dir}: no manifest.json (not a run folder)")
     try:
-        manifest = json.loads(path.read_text())
+        raw = path.read_bytes()
+        manifest = json.loads(raw)
     except json.JSONDecodeError as exc:
         raise RunDirError(f"{path}: not valid JSON ({exc})") from None
     if manifest.get("run_format") != RUN_FORMAT:
         raise RunDirError(f"{path}: run format {manifest.get('run_format')!r}, this suite reads {RUN_FORMAT} "
                           "(made by another version of the suite)")
+    missing = [key for key in require if key not in manifest]
+    if missing:
+        raise RunDirError(f"{path}: no '{missing[0]}' field (the run did not get far enough to record it)")
     return manifest
+
+
+def manifest_sha256(run_dir: Path) -> str:
+    """Names one run's manifest in tables made from it (the README's results)."""
+    return hashlib.sha256((run_dir / "manifest.json").read_bytes()).hexdigest()
 
 
 def write_manifest(run_dir: Path, manifest: dict) -> None:
     atomic_write_bytes(run_dir / "manifest.json", json.dumps(manifest, indent=1, sort_keys=True, default=str).encode())
-
-
-def environment_info() -> dict:
-    versions = {}
-    for name in PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
-    return {
-        "python": platform.python_version(),
-        "packages": versions,
-        "git": git_info(),
-        "machine": {"platform": platform.platform(), "processor": platform.machine(), "cpus": os.cpu_count(),
-                    "node": platform.node()},
-    }
-
-
-def git_info() -> dict:
-    root = Path(__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(["git", "rev-parse", "--verify", "-q", "HEAD"], cwd=root, capture_output=True,
-                              text=True, timeout=5)
-        commit = head.stdout.strip() if head.returncode == 0 else ""
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
-    return {"commit": commit or None, "dirty": bool(dirty) if commit else None}

@@ -9,14 +9,14 @@ prints one progress line per finished trial instead of Ray's logs.
 from __future__ import annotations
 
 import dataclasses
-import logging
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from suites import results
+from suites import provenance, raysession, results
 from suites.artifacts import build_demos, build_knowledge
 from suites.registry import Method, Setting, Suite, load_hyperparams, load_methods, load_tasks
 from suites.trial import make_spec, run_trial, trial_id
@@ -149,7 +149,7 @@ def prepare_artifacts(the_plan: Plan, run_dir: Path, log=print) -> dict[tuple[st
 class _Progress:
     """Ray Tune callback printing one line per finished trial, with an ETA."""
 
-    def __init__(self, total: int, log):
+    def __init__(self, total: int, log, retries: int):
         from ray import tune
 
         class Callback(tune.Callback):
@@ -159,13 +159,26 @@ class _Progress:
             def on_trial_error(cb, iteration, trials, trial, **info):
                 self.finished(trial, error=True)
 
+            def on_trial_recover(cb, iteration, trials, trial, **info):
+                self.retried(trial)
+
             def on_step_begin(cb, iteration, trials, **info):
                 self.heartbeat()
 
         self.callback = Callback()
-        self.total, self.log = total, log
+        self.total, self.log, self.max_retries = total, log, retries
         self.done = self.failed = 0
+        self.retries: list[dict] = []  # for the manifest: which trial, which attempt, why
         self.start = self.last_line = time.time()
+
+    def retried(self, trial) -> None:
+        spec = trial.config["spec"]
+        attempt = sum(r["trial"] == spec["trial_id"] for r in self.retries) + 1
+        cause = failure_cause(trial.error_file)
+        self.retries.append({"trial": spec["trial_id"], "retry": attempt, "cause": cause,
+                             "at": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        self.log(f"      trial {spec['trial_id']}: {cause}, retry {attempt}/{self.max_retries}")
+        self.last_line = time.time()
 
     def finished(self, trial, error: bool) -> None:
         self.done += 1
@@ -188,6 +201,25 @@ class _Progress:
             self.last_line = time.time()
 
 
+def failure_cause(error_file: str | None) -> str:
+    """One phrase for a failed attempt, from the error text Tune stored for it.
+
+    Ray does not say which signal ended a worker; it gives the pid and an exit type.
+    """
+    try:
+        text = Path(error_file).read_text() if error_file else ""
+    except OSError:
+        text = ""
+    last = text.rsplit("Failure # ", 1)[-1]
+    if "actor died unexpectedly" in last or "worker process has died" in last:
+        pid = re.search(r"\bpid: (\d+)", last)
+        exit_type = re.search(r"Worker exit type: (\w+)", last)
+        return ("worker died (" + (f"pid {pid.group(1)} " if pid else "") + "killed or crashed"
+                + (f", {exit_type.group(1)}" if exit_type else "") + ")")
+    lines = [ln.strip() for ln in last.splitlines()[1:] if ln.strip()]
+    return f"raised {lines[-1][:200]}" if lines else "failed"
+
+
 def _clock(seconds: float) -> str:
     seconds = int(seconds)
     return f"{seconds // 60}:{seconds % 60:02d}"
@@ -199,46 +231,23 @@ def _trainable(config: dict) -> None:
     tune.report(run_trial(config["spec"]))
 
 
-def _probe(address: str, timeout: float = 5.0) -> None:
-    """Fail fast when ``host:port`` (or ``ray://host:port``) accepts no TCP connection."""
-    import socket
-
-    target = address.split("://", 1)[-1]
-    host, sep, port = target.rpartition(":")
-    if not sep or not port.isdigit():
-        return  # "auto" or another form Ray resolves itself
-    try:
-        socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout).close()
-    except OSError as exc:
-        raise RunError(f"--address {address}: cannot connect to a Ray cluster ({exc.strerror or exc})") from None
-
-
-def start_ray(num_cpus: int | None, address: str | None) -> None:
-    import ray
-
-    os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # no token written to the home folder
-    quiet = {"log_to_driver": False, "logging_level": logging.ERROR, "include_dashboard": False}
+def start_ray(num_cpus: int | None, address: str | None) -> dict:
+    """Ray for this run (see :mod:`suites.raysession`); on a cluster this checkout's packages are
+    shipped to the workers as ``py_modules``, so the nodes need only the dependencies."""
+    runtime_env = None
     if address:
-        _probe(address)  # ray.init itself retries an unreachable address for many minutes
         import baselines
         import rlbnk
         import suites
 
-        # ship this checkout's packages to the cluster's workers: nodes need only the dependencies
         runtime_env = {"py_modules": [Path(m.__file__).parent for m in (rlbnk, baselines, suites)],
                        "excludes": ["__pycache__"]}
-        try:
-            ray.init(address=address, runtime_env=runtime_env, **quiet)
-        except Exception as exc:  # ConnectionError, ValueError, RuntimeError depending on the failure
-            raise RunError(f"--address {address}: cannot connect to a Ray cluster ({type(exc).__name__}: "
-                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
-    else:
-        ray.init(num_cpus=num_cpus or os.cpu_count(), _node_ip_address="127.0.0.1", **quiet)
+    return raysession.start(num_cpus, address, runtime_env)
 
 
 def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address: str | None = None,
             log=print, retries: int = 1, resume: bool = False,
-            cache_dir: Path | None = None) -> tuple[Path, list[str]]:
+            cache_dir: Path | None = None, calibrate: bool = False) -> tuple[Path, list[str]]:
     """Run every trial of the plan; returns the run folder and the ids of failed trials.
 
     ``resume``: ``run_dir`` holds an interrupted run of the same plan; finished trials (their
@@ -249,14 +258,16 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
         raise RunError(f"--num-cpus must be a positive integer, got {num_cpus}")
     if retries < 0:
         raise RunError(f"--retries must be >= 0, got {retries}")
-    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no tensorboard/csv clutter
-    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     start = time.time()
+    cache = Path(cache_dir or DEFAULT_CACHE).resolve()
     if resume:
         manifest = results.read_manifest(run_dir)
         if manifest.get("plan") != the_plan.key():
             raise RunError(f"--resume {run_dir}: that run was made with {manifest.get('plan')}, not {the_plan.key()}")
-    start_ray(num_cpus, address)  # an unreachable cluster fails here, before anything is written
+    results.check_writable(run_dir, "run folder")  # before Ray starts: a refused run leaves nothing
+    results.check_writable(cache, "cache folder (--cache-dir)")
+    log(f"suite {the_plan.suite.name}: {len(the_plan.trials)} trials -> {run_dir}")
+    ray_info = start_ray(num_cpus, address)  # an unreachable cluster fails here, before anything is written
     import ray
     from ray import tune
 
@@ -271,15 +282,15 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
                 "seeds": list(the_plan.seeds),
                 "command": sys.argv,
                 "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                **results.environment_info(),
+                **provenance.environment_info(),
             }
         manifest["status"] = "running"
+        manifest.setdefault("ray_sessions", []).append(ray_info)
         results.write_manifest(run_dir, manifest)
         artifacts = prepare_artifacts(the_plan, run_dir, log=log)
-        cache = Path(cache_dir or DEFAULT_CACHE).resolve()
         specs = [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.params,
                            *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts,
-                           cache_dir=cache)
+                           cache_dir=cache, calibrate=calibrate)
                  for t in the_plan.trials]
         manifest["cache_dir"] = str(cache)
         manifest["trials"] = {
@@ -300,7 +311,7 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
         results.write_manifest(run_dir, manifest)
 
         if todo:
-            progress = _Progress(len(todo), log)
+            progress = _Progress(len(todo), log, retries)
             log(f"running {len(todo)} trials on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
             attempt = len(manifest.get("resumes", []))
             tuner = tune.Tuner(
@@ -313,7 +324,11 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
                                           callbacks=[progress.callback],
                                           failure_config=tune.FailureConfig(max_failures=retries)),
             )
-            tuner.fit()
+            try:
+                with raysession.messages_to(run_dir / "ray-messages.log"):
+                    tuner.fit()
+            finally:
+                manifest.setdefault("retries", []).extend(progress.retries)
     finally:
         ray.shutdown()
     frame = results.combine(run_dir)
@@ -327,6 +342,10 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
         "records": len(frame),
         "demonstrations": {p.name: results_hash(p) for p in sorted((run_dir / "artifacts").glob("demos-*.npz"))},
     })
+    for trial_id, entry in manifest["trials"].items():
+        worker = results.trial_info(run_dir, trial_id)
+        if worker is not None:
+            entry["worker"] = worker
     results.write_manifest(run_dir, manifest)
     return run_dir, failed
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import fcntl
 import math
 import os
+import platform
 import time
 import traceback
 from contextlib import contextmanager
@@ -44,7 +45,7 @@ def trial_id(setting: str, method: str, seed: int) -> str:
 
 def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seed: int, episodes: int,
               params: dict, demos_path: Path | None, knowledge_path: Path | None,
-              noise_rollouts: int | None = None, cache_dir: Path | None = None) -> dict:
+              noise_rollouts: int | None = None, cache_dir: Path | None = None, calibrate: bool = False) -> dict:
     """Everything a worker needs, as plain data (it crosses process and machine boundaries)."""
     return {
         "trial_id": trial_id(setting.name, method.name, seed),
@@ -63,6 +64,7 @@ def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seed:
         "demos_path": None if demos_path is None else str(demos_path),
         "knowledge_path": None if knowledge_path is None else str(knowledge_path),
         "cache_dir": str(cache_dir or Path(run_dir) / "artifacts"),
+        "calibrate": calibrate,  # time suites.calibration before and after (the gate's speed check)
     }
 
 
@@ -184,10 +186,23 @@ def noise_rows(spec: dict, task, agent, start: float) -> list[dict]:
     return rows
 
 
+def worker_info() -> dict:
+    """Where this trial ran: on a cluster the nodes may differ in CPU and threads."""
+    from suites.provenance import compute_info, cpu_model
+
+    return {"node": platform.node(), "pid": os.getpid(), "cpu_model": cpu_model(), **compute_info()}
+
+
 def run_trial(spec: dict) -> dict:
-    """Run one trial and write ``trials/<id>.parquet``; on failure write ``trials/<id>.error`` and raise."""
+    """Run one trial and write ``trials/<id>.parquet`` (+ ``<id>.json``: the worker it ran on);
+    on failure write ``trials/<id>.error`` and raise."""
     set_torch_threads()
     run_dir = Path(spec["run_dir"])
+    info = worker_info()
+    if spec.get("calibrate"):
+        from suites.calibration import calibrate
+
+        info["calibration_before"] = calibrate()
     start = time.perf_counter()
     try:
         task = load_tasks()[spec["setting"]["task"]]
@@ -204,7 +219,9 @@ def run_trial(spec: dict) -> dict:
         frame.insert(0, "seed", spec["seed"])
         frame.insert(0, "method", spec["method"]["name"])
         frame.insert(0, "suite", spec["suite"])
-        results.write_trial(run_dir, spec["trial_id"], frame)
+        if spec.get("calibrate"):
+            info["calibration_after"] = calibrate()
+        results.write_trial(run_dir, spec["trial_id"], frame, info)
     except Exception:
         results.write_trial_error(run_dir, spec["trial_id"], traceback.format_exc())
         raise

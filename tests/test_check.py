@@ -3,13 +3,15 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from suites.check import GATE_FILE, compare, welch_upper_bound
+from suites.check import GATE_FILE, calibration_rate, compare, welch_upper_bound
 from suites.registry import load_suite
 
 
-def frame(method, jump, final, speed):
+def frame(method, jump, final, speed, calibration=None):
+    calibration = np.full(len(jump), 40.0) if calibration is None else np.asarray(calibration, float)
     return pd.DataFrame({"setting": "g", "method": method, "seed": range(len(jump)), "jump_start": jump,
-                         "final": final, "steps_per_s": speed})
+                         "final": final, "steps_per_s": speed, "calibration": calibration,
+                         "relative_speed": np.asarray(speed, float) / calibration})
 
 
 def test_welch_upper_bound_by_hand():
@@ -37,9 +39,39 @@ def test_seed_noise_within_the_margin_passes_and_throughput_has_a_floor():
     noisy = frame("ppo", [23.0, 27.0, 24.0], [280.0, 380.0, 300.0], [12000, 11000, 13000])
     out = {c.metric: c for c in compare(noisy, ref)}
     assert out["jump_start"].passed and out["final"].passed
-    assert out["steps_per_s"].passed  # 0.6 of the reference: above the 0.5 floor
+    assert out["relative_speed"].passed  # 0.6 of the reference: above the 0.5 floor
     slow = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [8000, 9000, 8500])
-    assert not {c.metric: c for c in compare(slow, ref)}["steps_per_s"].passed
+    assert not {c.metric: c for c in compare(slow, ref)}["relative_speed"].passed
+
+
+def test_speed_is_judged_relative_to_the_calibration_of_the_same_run():
+    ref = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [20000, 20000, 20000], [40, 40, 40])
+    # a busy (or slower) machine: the trials and the calibration beside them slow alike
+    busy = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [7000, 8000, 7500], [15, 16, 15])
+    assert {c.metric: c for c in compare(busy, ref)}["relative_speed"].passed
+    # the learner itself slowed (a sleep in its step loop): the calibration did not
+    regressed = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [7000, 8000, 7500], [40, 41, 39])
+    out = {c.metric: c for c in compare(regressed, ref)}["relative_speed"]
+    assert not out.passed and "ratio 0.38" in out.line()
+
+
+def test_calibration_rate_is_the_mean_of_before_and_after():
+    assert calibration_rate({"calibration_before": 30.0, "calibration_after": 50.0}) == 40.0
+    assert np.isnan(calibration_rate(None)) and np.isnan(calibration_rate({"node": "x"}))
+
+
+def test_calibration_leaves_the_trials_random_streams_alone():
+    import torch
+
+    from suites.calibration import calibrate
+
+    torch.manual_seed(7)
+    np.random.seed(7)
+    expected_torch, expected_np = torch.rand(3), np.random.rand(3)
+    torch.manual_seed(7)
+    np.random.seed(7)
+    assert calibrate(repeats=1) > 0
+    assert torch.equal(torch.rand(3), expected_torch) and np.array_equal(np.random.rand(3), expected_np)
 
 
 def test_a_method_missing_from_the_new_run_fails():

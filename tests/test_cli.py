@@ -45,6 +45,70 @@ def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def unwritable(tmp_path) -> list[Path]:
+    """Folders no one can create: on a virtual file system, under a read-only one (root included),
+    and under a regular file."""
+    (tmp_path / "a-file").write_text("")
+    return [Path("/proc/rlbnk-suite-test/run"), Path("/sys/rlbnk-suite-test-run"), tmp_path / "a-file" / "run"]
+
+
+def assert_one_line_exit_2(out, needle: str):
+    assert out.returncode == 2, out.stdout + out.stderr
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], out.stderr
+    assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("where", range(3))
+def test_a_run_folder_that_cannot_be_created_is_one_line(where, tmp_path):
+    bad = unwritable(tmp_path)[where]
+    out = cli("run", "normal", "--smoke", "--out", str(bad), "--num-cpus", "1", cwd=tmp_path)
+    assert_one_line_exit_2(out, f"run folder {bad}")
+    assert not bad.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
+@pytest.mark.parametrize("where", range(3))
+def test_a_cache_folder_that_cannot_be_created_is_one_line(where, tmp_path):
+    bad = unwritable(tmp_path)[where]
+    out = cli("run", "normal", "--smoke", "--out", str(tmp_path / "run"), "--cache-dir", str(bad), cwd=tmp_path)
+    assert_one_line_exit_2(out, f"cache folder (--cache-dir) {bad}")
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("where", range(3))
+def test_a_leaderboard_folder_that_cannot_be_created_is_one_line(where, tmp_path):
+    bad = unwritable(tmp_path)[where]
+    (tmp_path / "run").mkdir()
+    out = cli("leaderboard", str(tmp_path / "run"), "--out", str(bad), cwd=tmp_path)
+    assert_one_line_exit_2(out, f"--out {bad}")
+    assert list((tmp_path / "run").iterdir()) == []
+
+
+def test_a_run_folder_whose_report_cannot_be_written_is_one_line(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "report").write_text("a file where the report folder goes")
+    out = cli("report", str(run), cwd=tmp_path)
+    assert_one_line_exit_2(out, f"report folder {run / 'report'}")
+
+
+def test_an_invalid_claims_file_is_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    from suites import claims, cli as suites_cli
+    from suites.results import RUN_FORMAT, write_manifest
+    from suites.results import COLUMNS
+
+    run = tmp_path / "run"
+    write_manifest(run, {"run_format": RUN_FORMAT, "suite": {"name": "normal", "settings": []}})
+    pd.DataFrame(columns=COLUMNS).to_parquet(run / "records.parquet")
+    bad = tmp_path / "claims.toml"
+    bad.write_text('[[claims]]\nid = "x"\ntext = "t"\nmetric = "speed"\n')
+    monkeypatch.setattr(claims, "CLAIMS_PATH", bad)
+    assert suites_cli.main(["report", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{bad}: claim 'x': field " in err
+    assert not (run / "report").exists()
+
+
 def test_output_folder_holding_another_run_is_refused(tmp_path):
     (tmp_path / "manifest.json").write_text("{}")
     out = cli("run", "normal", "--smoke", "--out", str(tmp_path))

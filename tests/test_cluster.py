@@ -1,6 +1,9 @@
-"""The runner on an existing Ray cluster: a local `ray start --head`, stopped by PID afterwards."""
+"""The runner on an existing Ray cluster: a local `ray start --head` with token authentication, on
+loopback only, stopped by PID afterwards. The driver gets the token the way a cluster user passes it
+(``RAY_AUTH_TOKEN_PATH``); without it the run stops with one line."""
 
 import os
+import secrets
 import socket
 import shutil
 import subprocess
@@ -23,11 +26,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture()
+@pytest.fixture(scope="module")
 def cluster():
     port = free_port()
     temp_dir = tempfile.mkdtemp(prefix="ray")  # short: Ray's unix sockets live under it (path limit ~107)
-    env = {**os.environ, "RAY_AUTH_MODE": "disabled"}
+    token = Path(temp_dir) / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env.update(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN_PATH=str(token), RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0")
     head = subprocess.Popen(
         [str(RAY), "start", "--head", "--block", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=1",
          "--include-dashboard=false", f"--temp-dir={temp_dir}"],
@@ -43,18 +50,31 @@ def cluster():
         else:
             pytest.fail("the Ray head did not start")
         time.sleep(2)
-        yield f"127.0.0.1:{port}"
+        yield {"address": f"127.0.0.1:{port}", "token": str(token)}
     finally:
         kill_session(head)  # every process of the head's session, by PID
         shutil.rmtree(temp_dir, ignore_errors=True)
 
 
+def run_on(cluster, tmp_path, **env_vars):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path), **env_vars)  # no ~/.ray token to fall back on
+    return subprocess.run([sys.executable, "-m", "suites", "run", "normal", "--smoke", "--address",
+                           cluster["address"], "--out", str(tmp_path / "run"), "--no-report"], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow
+def test_without_the_clusters_token_the_run_stops_with_one_line(cluster, tmp_path):
+    out = run_on(cluster, tmp_path)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "cannot connect to a Ray cluster (AuthenticationError" in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.slow
 def test_run_on_an_existing_cluster(cluster, tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    out = subprocess.run([sys.executable, "-m", "suites", "run", "normal", "--smoke", "--address", cluster,
-                          "--out", str(tmp_path / "run"), "--no-report"], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=600)
+    out = run_on(cluster, tmp_path, RAY_AUTH_TOKEN_PATH=cluster["token"])
     assert out.returncode == 0, out.stdout + out.stderr
     assert "on 1 CPUs" in out.stdout  # the cluster's resources, not this machine's
     records = pd.read_parquet(tmp_path / "run" / "records.parquet")

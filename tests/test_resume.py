@@ -1,7 +1,9 @@
-"""A real run killed with SIGKILL, then resumed, ends with the records of an uninterrupted run."""
+"""Real runs killed with SIGKILL end with the records of an uninterrupted run: a killed driver by
+``--resume``, a killed trial worker by the retry (one progress line, the cause in the manifest)."""
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -10,11 +12,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from processes import kill_session
+from processes import kill_session, session_pids
 from suites import results
 
 ROOT = Path(__file__).resolve().parent.parent
-ARGS = ["run", "normal", "--smoke", "--seeds", "2", "--episodes", "40", "--num-cpus", "2", "--no-report"]
+ARGS = ["run", "normal", "--smoke", "--seeds", "2", "--episodes", "15", "--num-cpus", "2", "--no-report"]
 
 
 def start(*args):
@@ -30,14 +32,19 @@ def records(run_dir):
     return frame[keep].sort_values(["setting", "method", "seed", "phase", "episode"]).reset_index(drop=True)
 
 
-@pytest.mark.slow
-def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
-    full = start(*ARGS, "--out", str(tmp_path / "full"))
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("full") / "run"
+    full = start(*ARGS, "--out", str(run_dir))
     try:
         assert full.wait(timeout=600) == 0, full.stdout.read()
     finally:
         kill_session(full)
+    return run_dir
 
+
+@pytest.mark.slow
+def test_sigkill_then_resume_equals_an_uninterrupted_run(uninterrupted, tmp_path):
     broken_dir = tmp_path / "broken"
     broken = start(*ARGS, "--out", str(broken_dir))
     try:
@@ -66,5 +73,41 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     assert manifest["status"] == "finished"
     for name, mtime in kept.items():  # finished trials were not run again
         assert (broken_dir / "trials" / name).stat().st_mtime_ns == mtime
-    pd.testing.assert_frame_equal(records(broken_dir), records(tmp_path / "full"))
+    pd.testing.assert_frame_equal(records(broken_dir), records(uninterrupted))
     assert not list((broken_dir / "trials").glob("*.tmp"))
+
+
+def trial_worker(proc) -> int | None:
+    """The pid of a Ray worker of ``proc``'s session that is running a trial now."""
+    for pid in session_pids(proc.pid):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                if fh.read().startswith(b"ray::ImplicitFunc.train"):
+                    return pid
+        except OSError:
+            pass
+    return None
+
+
+@pytest.mark.slow
+def test_a_killed_trial_worker_is_retried_with_one_line(uninterrupted, tmp_path):
+    run_dir = tmp_path / "killed"
+    proc = start(*ARGS, "--out", str(run_dir))
+    try:
+        deadline, pid = time.time() + 300, None
+        while pid is None and time.time() < deadline:
+            pid = trial_worker(proc)
+            time.sleep(0.02)
+        assert pid is not None, "no trial worker appeared"
+        os.kill(pid, signal.SIGKILL)
+        out, _ = proc.communicate(timeout=600)
+    finally:
+        kill_session(proc)
+    assert proc.returncode == 0, out
+    died = [line for line in out.splitlines() if "worker died" in line]
+    assert len(died) == 1 and f"pid {pid} killed or crashed" in died[0] and died[0].endswith("retry 1/1"), out
+    assert "Traceback" not in out and "ActorDiedError" not in out and "(raylet)" not in out, out
+    assert "A worker died" in (run_dir / "ray-messages.log").read_text()  # Ray's own words, kept
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert [(r["retry"], r["cause"]) for r in manifest["retries"]] == [(1, died[0].split(": ", 1)[1][:-11])]
+    pd.testing.assert_frame_equal(records(run_dir), records(uninterrupted))

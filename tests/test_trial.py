@@ -139,10 +139,15 @@ def test_a_failing_trial_is_retried_marked_failed_and_the_others_finish(tmp_path
     bad = dataclasses.replace(good, params={**good.params, "eps_clip": float("nan")})  # PPOConfig refuses it
     bad = dataclasses.replace(bad, method=dataclasses.replace(bad.method, name="ppo_broken"))
     broken_plan = Plan(the_plan.suite, the_plan.seeds, True, (good, bad), 5)
-    run_dir, failed = execute(broken_plan, tmp_path / "run", num_cpus=2, log=lambda *_: None, retries=1)
+    lines = []
+    run_dir, failed = execute(broken_plan, tmp_path / "run", num_cpus=2, log=lines.append, retries=1)
     assert failed == [bad.id]
+    retry = [line for line in lines if "retry 1/1" in line]
+    assert len(retry) == 1 and f"trial {bad.id}: raised ValueError: eps_clip = nan is out of range" in retry[0]
     error = (run_dir / "trials" / f"{bad.id}.error").read_text()
     assert error.count("--- attempt ") == 2 and "eps_clip" in error  # first try + one retry
     assert (run_dir / "trials" / f"{good.id}.parquet").exists()
     manifest = results.read_manifest(run_dir)
     assert manifest["status"] == "finished with failures" and manifest["failed_trials"] == [bad.id]
+    assert [(r["trial"], r["retry"]) for r in manifest["retries"]] == [(bad.id, 1)]
+    assert manifest["retries"][0]["cause"].startswith("raised ValueError: eps_clip")

@@ -1,0 +1,139 @@
+"""What a run ran on: the installed packages against the committed lock, the machine, the threads.
+
+The lock (``requirements.lock`` at the checkout's root, made by pip-compile; see the README) pins
+every package the install pulls in. :func:`package_drift` compares the installed distributions with
+it: a package installed at another version than the locked one, or installed but not in the lock
+at all, is drift. The manifest records the lock's hash and the drift; ``run`` and ``check`` print
+one warning line when there is any.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import re
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+LOCK_PATH = ROOT / "requirements.lock"
+PROJECT = "rlbnk-suite"
+NOT_LOCKED = {"pip", PROJECT}  # the installer itself and this checkout
+PACKAGES = ["numpy", "scipy", "torch", "gymnasium", "pgmpy", "pandas", "pyarrow", "ray", "matplotlib", "seaborn"]
+
+
+def _norm(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def read_lock(path: Path = LOCK_PATH) -> dict[str, str]:
+    """``name==version`` lines of a pip-compile lock -> {normalised name: version}."""
+    pins = {}
+    for line in path.read_text().splitlines():
+        m = re.match(r"^([A-Za-z0-9][A-Za-z0-9._-]*)(?:\[[^\]]*\])?==([^\s;#]+)", line)
+        if m:
+            pins[_norm(m.group(1))] = m.group(2)
+    return pins
+
+
+def installed() -> dict[str, str]:
+    """Installed distributions, without the copies packages vendor on their own path (Ray's
+    ``thirdparty_files``, which ``import ray`` puts on ``sys.path``)."""
+    return {_norm(d.metadata["Name"]): d.version for d in metadata.distributions()
+            if d.metadata["Name"] and Path(d.locate_file("")).name != "thirdparty_files"}
+
+
+def package_drift(lock_path: Path = LOCK_PATH, have: dict[str, str] | None = None) -> dict:
+    """The lock's hash and every installed package that differs from it.
+
+    Locked packages that are not installed are not drift: the lock covers the test extras too,
+    and the run-only install leaves them out.
+    """
+    have = installed() if have is None else have
+    if not lock_path.exists():
+        return {"lock": None, "lock_sha256": None, "differs": {}}
+    pins = read_lock(lock_path)
+    differs = {name: {"installed": version, "locked": pins.get(name)}
+               for name, version in sorted(have.items())
+               if name not in NOT_LOCKED and pins.get(name) != version}
+    return {"lock": lock_path.name, "lock_sha256": hashlib.sha256(lock_path.read_bytes()).hexdigest(),
+            "differs": differs}
+
+
+def drift_warning(drift: dict, shown: int = 4) -> str | None:
+    """One line for the terminal, or None when the environment is the locked one."""
+    if drift["lock"] is None:
+        return (f"warning: no {LOCK_PATH.name} beside the packages (not a checkout): the installed versions "
+                "are recorded in the manifest but not checked")
+    if not drift["differs"]:
+        return None
+    items = [f"{name} {d['installed']} (locked {d['locked']})" if d["locked"] else f"{name} {d['installed']} (not locked)"
+             for name, d in drift["differs"].items()]
+    more = f", and {len(items) - shown} more" if len(items) > shown else ""
+    return (f"warning: {len(items)} installed package(s) differ from {drift['lock']}: " + ", ".join(items[:shown])
+            + more + "; results may differ from the committed ones (`pip install -c requirements.lock -e .` restores it)")
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def compute_info() -> dict:
+    """The numeric stack: torch's CPU kernels, numpy's BLAS, and the thread counts of this process.
+
+    torch picks its vectorised kernels by CPU capability (AVX2, AVX512...) and OpenBLAS by CPU
+    architecture; either can change floating-point rounding, so both are part of the result.
+    """
+    import numpy as np
+    import torch
+    from threadpoolctl import threadpool_info
+
+    blas = np.show_config(mode="dicts").get("Build Dependencies", {}).get("blas", {})
+    pools = [{k: p.get(k) for k in ("user_api", "internal_api", "version", "architecture", "num_threads")}
+             for p in threadpool_info()]
+    return {
+        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "numpy_blas": {"name": blas.get("name"), "version": blas.get("version")},
+        "thread_pools": pools,
+        "torch_threads": torch.get_num_threads(),
+        "thread_env": {k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+                       if k in os.environ},
+    }
+
+
+def environment_info() -> dict:
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "python": platform.python_version(),
+        "packages": versions,
+        "environment": package_drift(),
+        "git": git_info(),
+        "machine": {"platform": platform.platform(), "processor": platform.machine(), "cpu_model": cpu_model(),
+                    "cpus": os.cpu_count(), "node": platform.node()},
+        "compute": compute_info(),
+    }
+
+
+def git_info() -> dict:
+    try:
+        head = subprocess.run(["git", "rev-parse", "--verify", "-q", "HEAD"], cwd=ROOT, capture_output=True,
+                              text=True, timeout=5)
+        commit = head.stdout.strip() if head.returncode == 0 else ""
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit or None, "dirty": bool(dirty) if commit else None}
