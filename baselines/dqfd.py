@@ -49,7 +49,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from baselines.mlp import mlp, set_torch_threads
+from baselines.mlp import forward, mlp, set_torch_threads
 from baselines.records import EpisodeRecord, true_reward
 from baselines.replay import Batch, NStepAccumulator, PrioritizedReplay, demo_transitions
 
@@ -142,15 +142,13 @@ class FlatMLP:
             self.weight_mask[self.slices[i]] = 1.0
 
     def views(self, vec: np.ndarray) -> list[np.ndarray]:
-        """[W1 (h,d), b1, W2 (h,h), b2, W3 (A,h), b3] as views of ``vec`` (torch's (out, in) layout)."""
+        """[W1 (h,d), b1, W2 (h,h), b2, W3 (A,h), b3] as views of ``vec``: the buffer's own (torch,
+        (out, in)) layout, which the gradients are written in."""
         return [vec[s].reshape(shape) for s, shape in zip(self.slices, self.shapes)]
 
-
-def forward(p: list[np.ndarray], x: np.ndarray) -> np.ndarray:
-    w1, b1, w2, b2, w3, b3 = p
-    h = np.tanh(x @ w1.T + b1)
-    h = np.tanh(h @ w2.T + b2)
-    return h @ w3.T + b3
+    def weights(self, vec: np.ndarray) -> list[np.ndarray]:
+        """The same views as :func:`baselines.mlp.forward` takes them: every W as (in, out)."""
+        return [v.T if v.ndim == 2 else v for v in self.views(vec)]
 
 
 def set_blas_threads() -> None:
@@ -190,9 +188,9 @@ class DQfD:
         self.q_net = mlp(obs_dim, n_actions, cfg.hidden)
         self.flat = FlatMLP(self.q_net)
         self.theta = self.flat.theta
-        self.params = self.flat.views(self.theta)
+        self.params = self.flat.weights(self.theta)  # float32, shared with the torch module
         self.target_theta = self.theta.copy()
-        self.target_params = self.flat.views(self.target_theta)
+        self.target_params = self.flat.weights(self.target_theta)
         self.grad = np.zeros_like(self.theta)
         self.grads = self.flat.views(self.grad)
         self.adam_m = np.zeros_like(self.theta)
@@ -322,9 +320,9 @@ class DQfD:
         a = batch.action
         # online net on (s, s', s_n) interleaved in one pass; target net on (s', s_n)
         x = batch.states
-        h1 = np.tanh(x @ w1.T + b1)
-        h2 = np.tanh(h1 @ w2.T + b2)
-        q_all = (h2 @ w3.T + b3).reshape(bsz, 3, -1)
+        h1 = np.tanh(x @ w1 + b1)
+        h2 = np.tanh(h1 @ w2 + b2)
+        q_all = (h2 @ w3 + b3).reshape(bsz, 3, -1)
         q = q_all[:, 0]
         nxt = x.reshape(bsz, 3, -1)[:, 1:].reshape(2 * bsz, -1)
         q_tgt = forward(self.target_params, nxt)
@@ -354,10 +352,10 @@ class DQfD:
         gw1, gb1, gw2, gb2, gw3, gb3 = self.grads
         np.matmul(dq.T, h2s, out=gw3)
         np.sum(dq, axis=0, out=gb3)
-        dz2 = (dq @ w3) * (1.0 - h2s * h2s)
+        dz2 = (dq @ w3.T) * (1.0 - h2s * h2s)
         np.matmul(dz2.T, h1s, out=gw2)
         np.sum(dz2, axis=0, out=gb2)
-        dz1 = (dz2 @ w2) * (1.0 - h1s * h1s)
+        dz1 = (dz2 @ w2.T) * (1.0 - h1s * h1s)
         np.matmul(dz1.T, batch.obs, out=gw1)
         np.sum(dz1, axis=0, out=gb1)
         self.grad += (2.0 * cfg.lambda_l2) * wmat * self.theta

@@ -19,8 +19,18 @@ def mlp(in_dim: int, out_dim: int, hidden: int = 64) -> nn.Sequential:
     )
 
 
+def forward(weights: list[np.ndarray], x: np.ndarray) -> np.ndarray:
+    """The :func:`mlp` network in numpy. ``weights`` = [W1, b1, W2, b2, W3, b3], every W of shape
+    (in, out) (torch's ``Linear.weight`` transposed); ``x`` is (d,) or (N, d)."""
+    w1, b1, w2, b2, w3, b3 = weights
+    h = np.tanh(x @ w1 + b1)
+    h = np.tanh(h @ w2 + b2)
+    return h @ w3 + b3
+
+
 class NumpyMLP:
-    """A numpy copy of a :func:`mlp` module: ``__call__`` maps (d,) or (N, d) inputs to outputs."""
+    """A float64 numpy copy of a :func:`mlp` module for acting: ``__call__`` maps (d,) or (N, d)
+    inputs to outputs through :func:`forward`."""
 
     def __init__(self, weights: list[np.ndarray]):
         # weights = [W1, b1, W2, b2, W3, b3] with W of shape (in, out)
@@ -36,10 +46,7 @@ class NumpyMLP:
         return cls(weights)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        w1, b1, w2, b2, w3, b3 = self.weights
-        h = np.tanh(x @ w1 + b1)
-        h = np.tanh(h @ w2 + b2)
-        return h @ w3 + b3
+        return forward(self.weights, x)
 
 
 def softmax(logits: np.ndarray) -> np.ndarray:

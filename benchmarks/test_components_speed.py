@@ -6,18 +6,10 @@ import numpy as np
 import pytest
 
 from baselines.ppo import PPO, PPOConfig, Rollout
-from rlbnk.abstraction import Abstraction
-from rlbnk.knowledge import KnowledgeModule
 from rlbnk.policies import ConcatPolicy, SwitchPolicy
 from suites.envs.cartpole import make_cartpole
 
 N = 10_000
-
-
-@pytest.fixture(scope="module")
-def module(cartpole_demos):
-    ab = Abstraction(["x", "x_dot", "theta", "theta_dot"], [0.15, 0.8, 0.06, 0.0])
-    return KnowledgeModule.fit(ab, cartpole_demos.obs, cartpole_demos.actions, 2)
 
 
 def test_cartpole_step(benchmark):
@@ -69,9 +61,9 @@ def test_ppo_update(benchmark, cartpole_demos):
 
 def test_report_generation(benchmark, tmp_path_factory):
     """The report of a smoke run of every suite, from its stored records."""
-    from suites.registry import load_suite
-    from suites.report import make_report
-    from suites.runner import execute, plan
+    from suites.definition.registry import load_suite
+    from suites.analysis.report import make_report
+    from suites.execution.runner import execute, plan
 
     run_dir = tmp_path_factory.mktemp("run") / "all"
     execute(plan(load_suite("all"), smoke=True), run_dir, log=lambda *_: None)

@@ -5,16 +5,8 @@ import warnings
 import numpy as np
 import pytest
 
-from rlbnk.abstraction import Abstraction
-from rlbnk.knowledge import KnowledgeModule
 
 N = 10_000
-
-
-@pytest.fixture(scope="module")
-def module(cartpole_demos):
-    ab = Abstraction(["x", "x_dot", "theta", "theta_dot"], [0.15, 0.8, 0.06, 0.0])
-    return KnowledgeModule.fit(ab, cartpole_demos.obs, cartpole_demos.actions, 2)
 
 
 @pytest.fixture(scope="module")

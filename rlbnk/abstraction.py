@@ -87,19 +87,6 @@ class NIWTable:
     def thresholds(self) -> dict[str, float]:
         return {row.feature: row.best_delta for row in self.rows}
 
-    def to_markdown(self, digits: int = 3) -> str:
-        """Two lines per feature (delta, NIW) with the argmax in bold, like the paper's tables."""
-        width = max(len(row.deltas) for row in self.rows)
-        header = "| Feature | | " + " | ".join(f"{i + 1}" for i in range(width)) + " |"
-        lines = [header, "|---|---|" + "---|" * width]
-        for row in self.rows:
-            deltas = [f"{d:g}" for d in row.deltas]
-            scores = [f"{s:.{digits}f}" for s in row.scores]
-            scores[row.best_index] = f"**{scores[row.best_index]}**"
-            lines.append(f"| {row.label} | delta | " + " | ".join(deltas) + " |")
-            lines.append("| | NIW | " + " | ".join(scores) + " |")
-        return "\n".join(lines)
-
     def to_text(self, digits: int = 3) -> str:
         """Plain-text version for the terminal; the chosen threshold is marked with ``*``."""
         lines = []

@@ -124,17 +124,6 @@ class KnowledgeModule:
             rows.append(row)
         return rows
 
-    def explain_markdown(self, digits: int = 3) -> str:
-        rows = self.explain()
-        if not rows:
-            return "(no demonstrations)"
-        keys = list(rows[0])
-        lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-        for row in rows:
-            cells = [f"{v:.{digits}f}" if isinstance(v, float) else str(v) for v in row.values()]
-            lines.append("| " + " | ".join(cells) + " |")
-        return "\n".join(lines)
-
     def to_dict(self) -> dict:
         return {
             "format_version": FORMAT_VERSION,

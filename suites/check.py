@@ -1,167 +1,37 @@
-"""The regression gate: ``python -m suites check [--update]``.
+"""``python -m suites check [--update]``: the regression gate CI runs, on the 2-core CI machine.
 
-Two parts, both on the 2-core CI machine:
-
-1. every suite at its smoke budget (``all --smoke``): every setting, method and wrapper still runs;
-2. the gate suite (``suites/config/gate.toml``: CartPole, a few seeds, a small budget) compared with
-   the committed reference ``results/reference/gate.csv``, per method:
-   - non-inferiority of jump-start and final return: the gate fails when the one-sided 95% Welch
-     upper bound of (new - reference) lies below -margin * |reference mean| (the method is
-     confidently worse by more than the margin; seed noise alone does not fail it);
-   - a throughput floor on *relative speed*: each trial's env steps/s divided by the rate of a fixed
-     calibration workload (:mod:`suites.calibration`) timed in the same worker just before and after
-     it. The median relative speed must stay above ``floor`` x the reference's. A machine that is
-     slower or busy slows the calibration alike, so only the learner's own slowdown fails it.
-
-``--update`` writes the reference from this run instead of comparing (do it on purpose, after a
-change that is meant to change results, and commit the file).
+The one command that uses both rooms: it runs (execution) every suite at its smoke budget
+(``all --smoke``: every setting, method and wrapper still runs), then the gate suite, and has
+:func:`suites.analysis.regression.judge` compare that run with the committed reference.
+``--update`` writes the reference from this run instead (do it on purpose, after a change that is
+meant to change results, and commit the file).
 """
 
 from __future__ import annotations
 
-import json
-import math
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-from scipy import stats
-
-from suites.registry import CONFIG_DIR, load_suite, load_tasks
-from suites.report import per_seed_metrics
-from suites.results import read_records, trial_info
-from suites.trial import trial_id
-
-GATE_FILE = CONFIG_DIR / "gate.toml"
-REFERENCE_DIR = Path(__file__).resolve().parent.parent / "results" / "reference"
-METRICS = ("jump_start", "final")
-MARGIN = 0.10  # non-inferiority margin, relative to the reference mean
-THROUGHPUT_FLOOR = 0.5  # new median steps/s must be >= this share of the reference's
-ALPHA = 0.05
-
-
-@dataclass(frozen=True)
-class Comparison:
-    setting: str
-    method: str
-    metric: str
-    reference: float
-    new: float
-    bound: float  # one-sided upper bound of new - reference (metrics) or the new/ref ratio (throughput)
-    limit: float
-    passed: bool
-
-    def line(self) -> str:
-        verdict = "ok  " if self.passed else "FAIL"
-        if self.metric == "relative_speed":
-            return (f"{verdict} {self.setting}/{self.method} {self.metric}: {self.new:,.0f} vs reference "
-                    f"{self.reference:,.0f} env steps per calibration unit (ratio {self.bound:.2f}, "
-                    f"floor {self.limit:.2f})")
-        return (f"{verdict} {self.setting}/{self.method} {self.metric}: {self.new:.1f} vs reference {self.reference:.1f} "
-                f"(95% upper bound of the difference {self.bound:+.1f}, must be >= {self.limit:+.1f})")
-
-
-def welch_upper_bound(new: np.ndarray, ref: np.ndarray, alpha: float = ALPHA) -> float:
-    """One-sided (1 - alpha) upper confidence bound of mean(new) - mean(ref), Welch's df."""
-    diff = float(new.mean() - ref.mean())
-    va = new.var(ddof=1) / len(new) if len(new) > 1 else 0.0
-    vb = ref.var(ddof=1) / len(ref) if len(ref) > 1 else 0.0
-    se = math.sqrt(va + vb)
-    if se == 0.0:
-        return diff
-    df = (va + vb) ** 2 / ((va ** 2 / (len(new) - 1) if va else 0.0) + (vb ** 2 / (len(ref) - 1) if vb else 0.0))
-    return diff + float(stats.t.ppf(1 - alpha, df)) * se
-
-
-def compare(new: pd.DataFrame, ref: pd.DataFrame, margin: float = MARGIN,
-            floor: float = THROUGHPUT_FLOOR) -> list[Comparison]:
-    """Per (setting, method): non-inferiority of each metric and the throughput floor."""
-    out = []
-    for (setting, method), r in ref.groupby(["setting", "method"], sort=True):
-        n = new[(new["setting"] == setting) & (new["method"] == method)]
-        if n.empty:
-            out.append(Comparison(setting, method, "present", 1.0, 0.0, 0.0, 1.0, False))
-            continue
-        for metric in METRICS:
-            a, b = n[metric].to_numpy(float), r[metric].to_numpy(float)
-            limit = -margin * abs(float(b.mean()))
-            bound = welch_upper_bound(a, b)
-            out.append(Comparison(setting, method, metric, float(b.mean()), float(a.mean()), bound, limit,
-                                  bound >= limit))
-        ratio = float(n["relative_speed"].median() / r["relative_speed"].median())
-        out.append(Comparison(setting, method, "relative_speed", float(r["relative_speed"].median()),
-                              float(n["relative_speed"].median()), ratio, floor, ratio >= floor))
-    return out
-
-
-def calibration_rate(info: dict | None) -> float:
-    """The mean of the calibration rates timed before and after a trial (NaN when not timed)."""
-    rates = [info[k] for k in ("calibration_before", "calibration_after") if info and k in info]
-    return float(np.mean(rates)) if rates else math.nan
-
-
-def gate_metrics(run_dir: Path) -> pd.DataFrame:
-    records = read_records(run_dir)
-    tasks = load_tasks()
-    suite = load_suite("gate", GATE_FILE)
-    frames = []
-    for setting in suite.settings:
-        sub = records[(records["setting"] == setting.name) & (records["phase"] == "train")]
-        per_seed = per_seed_metrics(sub, tasks[setting.task].solved_return)
-        per_seed.insert(0, "setting", setting.name)
-        per_seed["calibration"] = [calibration_rate(trial_info(run_dir, trial_id(setting.name, m, s)))
-                                   for m, s in zip(per_seed["method"], per_seed["seed"])]
-        per_seed["relative_speed"] = per_seed["steps_per_s"] / per_seed["calibration"]
-        frames.append(per_seed[["setting", "method", "seed", "jump_start", "final", "steps_per_s", "calibration",
-                                "relative_speed"]])
-    return pd.concat(frames, ignore_index=True)
+from suites.analysis.regression import GATE_FILE, judge
+from suites.definition.registry import load_suite
+from suites.execution.runner import execute, plan
 
 
 def run_check(update: bool = False, num_cpus: int | None = None, log=print) -> int:
     """Exit status: 0 the gate passes (or the reference was written), 1 it fails."""
-    from suites.runner import execute, plan
-
     with tempfile.TemporaryDirectory(prefix="suites-check-") as tmp:
         tmp = Path(tmp)
         log("gate 1/2: every suite at its smoke budget")
-        _, failed = execute(plan(load_suite("all"), smoke=True), tmp / "smoke", num_cpus=num_cpus,
-                            log=lambda line: None)
+        smoke = plan(load_suite("all"), smoke=True)
+        _, failed = execute(smoke, tmp / "smoke", num_cpus=num_cpus, log=lambda line: None)
         if failed:
             log(f"FAIL smoke: {len(failed)} trial(s) failed: {', '.join(failed)}")
             return 1
-        log(f"ok   smoke: {len(plan(load_suite('all'), smoke=True).trials)} trials of every suite ran")
+        log(f"ok   smoke: {len(smoke.trials)} trials of every suite ran")
         gate = load_suite("gate", GATE_FILE)
         log(f"gate 2/2: {gate.description}")
         run_dir, failed = execute(plan(gate), tmp / "gate", num_cpus=num_cpus, log=lambda line: None, calibrate=True)
         if failed:
             log(f"FAIL gate run: {len(failed)} trial(s) failed: {', '.join(failed)}")
             return 1
-        new = gate_metrics(run_dir)
-        manifest = json.loads((run_dir / "manifest.json").read_text())
-    ref_file = REFERENCE_DIR / "gate.csv"
-    if update:
-        REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
-        new.to_csv(ref_file, index=False, float_format="%.6g")
-        (REFERENCE_DIR / "gate.json").write_text(json.dumps(
-            {"git": manifest.get("git"), "machine": manifest.get("machine"), "compute": manifest.get("compute"),
-             "packages": manifest.get("packages"), "lock_sha256": manifest.get("environment", {}).get("lock_sha256"),
-             "margin": MARGIN, "throughput_floor": THROUGHPUT_FLOOR}, indent=1, sort_keys=True) + "\n")
-        log(f"reference written: {ref_file} ({len(new)} rows); commit it")
-        return 0
-    if not ref_file.exists():
-        log(f"FAIL no reference at {ref_file}: run `python -m suites check --update` once and commit it")
-        return 1
-    try:
-        reference = pd.read_csv(ref_file)
-        results = compare(new, reference)
-    except (ValueError, KeyError) as exc:  # pandas' parser errors are ValueErrors; a missing column a KeyError
-        log(f"FAIL the reference {ref_file} is unreadable ({type(exc).__name__}: {exc}); "
-            "`python -m suites check --update` rewrites it")
-        return 1
-    for c in results:
-        log(c.line())
-    failed = [c for c in results if not c.passed]
-    log(f"gate {'FAILED' if failed else 'passed'}: {len(results) - len(failed)}/{len(results)} checks ok")
-    return 1 if failed else 0
+        return judge(run_dir, update, log)

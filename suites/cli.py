@@ -10,11 +10,11 @@ import sys
 import warnings
 from pathlib import Path
 
-from suites.artifacts import ArtifactError
-from suites.demos import DemoFileError
-from suites.raysession import RaySessionError
-from suites.registry import DefinitionError
-from suites.results import RunDirError, check_writable
+from suites.definition.schema import DefinitionError
+from suites.execution.raysession import RaySessionError
+from suites.store.demos import DemoFileError
+from suites.store.knowledge import ArtifactError
+from suites.store.runs import RunDirError, check_writable
 
 USER_ERRORS = (DefinitionError, DemoFileError, RunDirError, ArtifactError, RaySessionError)  # claims' errors too
 
@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_list() -> int:
-    from suites.registry import list_suites, load_methods, load_suite
+    from suites.definition.registry import list_suites, load_methods, load_suite
 
     methods = load_methods()
     for name in list_suites():
@@ -94,15 +94,15 @@ def cmd_list() -> int:
 
 
 def cmd_run(args) -> int:
-    from suites.registry import load_suite
-    from suites.runner import RunError, execute, new_run_dir, plan
+    from suites.definition.registry import load_suite
+    from suites.execution.runner import RunError, execute, new_run_dir, plan
 
     suite = load_suite(args.suite)
     seeds, episodes, smoke = args.seeds, args.episodes, args.smoke
     if args.resume is not None:
         if args.out is not None:
             raise RunError("--resume and --out both name the run folder: give one")
-        from suites.results import read_manifest
+        from suites.store.runs import read_manifest
 
         before = read_manifest(args.resume).get("plan") or {}
         if before.get("suite") != suite.name:
@@ -119,7 +119,7 @@ def cmd_run(args) -> int:
                               log=lambda line: print(line, flush=True), retries=args.retries,
                               resume=args.resume is not None, cache_dir=args.cache_dir)
     if not args.no_report:
-        from suites.report import make_report
+        from suites.analysis.report import make_report
 
         make_report(run_dir)
     if failed:
@@ -131,7 +131,7 @@ def cmd_run(args) -> int:
 
 
 def _warn_drift() -> None:
-    from suites.provenance import drift_warning, package_drift
+    from suites.execution.provenance import drift_warning, package_drift
 
     warning = drift_warning(package_drift())
     if warning:
@@ -145,7 +145,7 @@ def _run_folders(run_dirs: list[Path]) -> None:
 
 
 def cmd_report(args) -> int:
-    from suites.report import make_report
+    from suites.analysis.report import make_report
 
     _run_folders(args.run_dirs)
     for run_dir in args.run_dirs:
@@ -167,7 +167,7 @@ def cmd_expert(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", category=FutureWarning)  # pgmpy's deprecation notices
     args = build_parser().parse_args(argv)
-    from suites.runner import RunError
+    from suites.execution.runner import RunError
 
     try:
         if args.command == "list":
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "report":
             return cmd_report(args)
         if args.command == "leaderboard":
-            from suites.leaderboard import write_leaderboard
+            from suites.analysis.leaderboard import write_leaderboard
 
             _run_folders(args.run_dirs)
             check_writable(args.out, "--out")

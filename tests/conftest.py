@@ -1,18 +1,37 @@
+"""Fixtures the test modules share."""
+
+import warnings
+
 import numpy as np
 import pytest
 
-from suites import demos as demo_files
 from suites.envs.cartpole import make_cartpole
+from suites.execution.demos import collect
 from suites.experts import load_expert
 
 
 @pytest.fixture(scope="session")
-def cartpole_demos():
+def cartpole_expert():
+    """The shipped PPO expert of CartPole and its metadata."""
+    return load_expert("cartpole", "ppo")
+
+
+@pytest.fixture(scope="session")
+def cartpole_demos(cartpole_expert):
     """2000 pairs from the shipped PPO expert, as the suite collects them."""
-    policy, meta = load_expert("cartpole", "ppo")
-    return demo_files.collect(policy, make_cartpole(), 2000, 0, {"task": "cartpole", "expert": "ppo"})
+    policy, _ = cartpole_expert
+    return collect(policy, make_cartpole(), 2000, 0, {"task": "cartpole", "expert": "ppo"})
 
 
 @pytest.fixture()
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture()
+def no_warnings():
+    """Any warning fails the test (``pytestmark = pytest.mark.usefixtures("no_warnings")``):
+    degenerate inputs must not spam warnings."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        yield

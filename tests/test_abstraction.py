@@ -48,7 +48,9 @@ def test_niw_search_picks_the_argmax_and_formats_like_table_2():
     scores = table.rows[0].scores
     assert table.thresholds == {"f": 0.3}
     assert scores[1] == max(scores)
-    md = table.to_markdown()
+    from suites.analysis.report import niw_markdown
+
+    md = niw_markdown(table)
     assert "| Feature f | delta | 0 | 0.3 | 1 |" in md
     assert f"**{scores[1]:.3f}**" in md
     assert "*" in table.to_text()

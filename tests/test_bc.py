@@ -11,22 +11,6 @@ from baselines.bc import BCConfig, train_bc
 
 
 @pytest.fixture(scope="module")
-def expert():
-    from suites.experts import load_expert
-
-    return load_expert("cartpole", "ppo")
-
-
-@pytest.fixture(scope="module")
-def cartpole_demos(expert):
-    from suites.demos import collect
-    from suites.envs.cartpole import make_cartpole
-
-    policy, meta = expert
-    return collect(policy, make_cartpole(), 2000, 0, meta)
-
-
-@pytest.fixture(scope="module")
 def cartpole_policy(cartpole_demos):
     return train_bc(cartpole_demos, 2, BCConfig(), seed=0)
 
@@ -44,11 +28,11 @@ def test_bc_reaches_the_experts_action_on_heldout_states(cartpole_demos, cartpol
     assert isinstance(policy.act(cartpole_demos.obs[0]), int)
 
 
-def test_bc_agrees_with_the_expert_on_fresh_expert_states(expert, cartpole_policy):
-    from suites.demos import collect
+def test_bc_agrees_with_the_expert_on_fresh_expert_states(cartpole_expert, cartpole_policy):
+    from suites.execution.demos import collect
     from suites.envs.cartpole import make_cartpole
 
-    policy, meta = expert
+    policy, meta = cartpole_expert
     fresh = collect(policy, make_cartpole(), 1000, 1, meta)
     # observed ~0.96-0.99 over training seeds; states of new expert episodes
     assert np.mean(cartpole_policy.act_batch(fresh.obs) == fresh.actions) >= 0.9

@@ -3,8 +3,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from suites.check import GATE_FILE, calibration_rate, compare, welch_upper_bound
-from suites.registry import load_suite
+from suites.analysis.regression import GATE_FILE, calibration_rate, compare, welch_upper_bound
+from suites.definition.registry import load_suite
 
 
 def frame(method, jump, final, speed, calibration=None):
@@ -63,7 +63,7 @@ def test_calibration_rate_is_the_mean_of_before_and_after():
 def test_calibration_leaves_the_trials_random_streams_alone():
     import torch
 
-    from suites.calibration import calibrate
+    from suites.execution.calibration import calibrate
 
     torch.manual_seed(7)
     np.random.seed(7)

@@ -1,14 +1,14 @@
 """The claims registry and the verdict layer on synthetic per-seed tables."""
 
 import math
-import warnings
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from suites import claims as C
-from suites import stats
+from suites.analysis import claims as C
+from suites.definition.claims import Claim, ClaimDefinitionError, load_claims
+from suites.analysis import stats
 
 N_BOOT = 400
 SEEDS = range(5)
@@ -20,11 +20,7 @@ NOISY_A = np.array([10.0, 14.0, 8.0, 12.0, 12.0])    # mean 11.2
 NOISY_B = np.array([11.0, 9.0, 13.0, 10.0, 12.0])    # mean 11.0
 
 
-@pytest.fixture(autouse=True)
-def no_warnings():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        yield
+pytestmark = pytest.mark.usefixtures("no_warnings")
 
 
 def frame(spec: dict) -> pd.DataFrame:
@@ -40,7 +36,7 @@ def frame(spec: dict) -> pd.DataFrame:
 
 def claim(cid, setting="s", metric="final", method="m", baseline="b", direction="greater", test="welch",
           kind="compare", settings=None, alpha=0.05):
-    return C.Claim(cid, f"claim {cid}", kind, tuple(settings) if settings else (setting,), metric, method,
+    return Claim(cid, f"claim {cid}", kind, tuple(settings) if settings else (setting,), metric, method,
                    baseline, direction, test, alpha)
 
 
@@ -50,7 +46,7 @@ def evaluate(df, claims):
 
 # ------------------------------------------------------------------------------------------ registry
 def test_shipped_registry_loads():
-    claims = C.load_claims()
+    claims = load_claims()
     ids = [c.id for c in claims]
     assert len(ids) == len(set(ids)) >= 20
     for required in ["fig7-cartpole-jumpstart", "fig7-catcher-jumpstart", "fig7-flappybird-jumpstart",
@@ -99,8 +95,8 @@ def test_bad_claims_file_one_line_error(tmp_path, case):
                       'baseline = "b"', *entry.values()])
     path = tmp_path / "bad_claims.toml"
     path.write_text(body + "\n")
-    with pytest.raises(C.ClaimDefinitionError) as err:
-        C.load_claims(path)
+    with pytest.raises(ClaimDefinitionError) as err:
+        load_claims(path)
     msg = str(err.value)
     assert isinstance(err.value, ValueError)
     assert "\n" not in msg
@@ -111,17 +107,17 @@ def test_bad_claims_file_structure(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text('[[claims]]\nid = "a"\ntext = "t"\nsetting = "s"\nmetric = "episodes_to_solved"\n'
                     'method = "m"\nbaseline = "b"\ndirection = "less"\ntest = "welch"\n')
-    with pytest.raises(C.ClaimDefinitionError, match="'a': field 'test'.*allowed: mannwhitney_censored"):
-        C.load_claims(path)
+    with pytest.raises(ClaimDefinitionError, match="'a': field 'test'.*allowed: mannwhitney_censored"):
+        load_claims(path)
     path.write_text('[[claims]]\nid = "a"\ntext = "t"\nkind = "trend"\nsetting = "s"\nmetric = "final"\n'
                     'method = "m"\nbaseline = "b"\ndirection = "less"\ntest = "linregress"\n')
-    with pytest.raises(C.ClaimDefinitionError, match="field 'setting'"):
-        C.load_claims(path)
+    with pytest.raises(ClaimDefinitionError, match="field 'setting'"):
+        load_claims(path)
     path.write_text("[[claims]\n")
-    with pytest.raises(C.ClaimDefinitionError, match="not valid TOML"):
-        C.load_claims(path)
-    with pytest.raises(C.ClaimDefinitionError, match="file not found"):
-        C.load_claims(tmp_path / "missing.toml")
+    with pytest.raises(ClaimDefinitionError, match="not valid TOML"):
+        load_claims(path)
+    with pytest.raises(ClaimDefinitionError, match="file not found"):
+        load_claims(tmp_path / "missing.toml")
 
 
 # ------------------------------------------------------------------------------------------ verdicts
@@ -255,7 +251,7 @@ def test_trend_claim():
 
 def test_markdown_and_input_checks():
     df = frame({("s", "m"): {"final": HIGH}, ("s", "b"): {"final": LOW}})
-    c = [C.Claim("c|1", "a | b", "compare", ("s",), "final", "m", "b", "greater", "welch")]
+    c = [Claim("c|1", "a | b", "compare", ("s",), "final", "m", "b", "greater", "welch")]
     md = C.verdict_markdown(C.evaluate_claims(df, c, n_boot=N_BOOT))
     lines = md.strip().splitlines()
     assert lines[0] == "| claim id | claim | verdict | effect | 95% CI | p (Holm) | seeds needed |"

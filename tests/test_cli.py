@@ -93,9 +93,10 @@ def test_a_run_folder_whose_report_cannot_be_written_is_one_line(tmp_path):
 
 
 def test_an_invalid_claims_file_is_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys):
-    from suites import claims, cli as suites_cli
-    from suites.results import RUN_FORMAT, write_manifest
-    from suites.results import COLUMNS
+    from suites import cli as suites_cli
+    from suites.definition import claims
+    from suites.store.runs import RUN_FORMAT, write_manifest
+    from suites.store.runs import COLUMNS
 
     run = tmp_path / "run"
     write_manifest(run, {"run_format": RUN_FORMAT, "suite": {"name": "normal", "settings": []}})
@@ -159,9 +160,9 @@ def test_resume_of_a_folder_without_a_run(tmp_path):
 
 
 def test_resume_with_a_corrupt_demonstration_file(tmp_path):
-    from suites.registry import load_suite
-    from suites.runner import plan, prepare_artifacts
-    from suites.results import RUN_FORMAT, write_manifest
+    from suites.definition.registry import load_suite
+    from suites.execution.runner import plan, prepare_artifacts
+    from suites.store.runs import RUN_FORMAT, write_manifest
 
     the_plan = plan(load_suite("normal"), smoke=True)
     prepare_artifacts(the_plan, tmp_path, log=lambda *_: None)
@@ -174,9 +175,9 @@ def test_resume_with_a_corrupt_demonstration_file(tmp_path):
 
 
 def test_resume_with_a_corrupt_knowledge_module(tmp_path):
-    from suites.registry import load_suite
-    from suites.runner import plan, prepare_artifacts
-    from suites.results import RUN_FORMAT, write_manifest
+    from suites.definition.registry import load_suite
+    from suites.execution.runner import plan, prepare_artifacts
+    from suites.store.runs import RUN_FORMAT, write_manifest
 
     the_plan = plan(load_suite("normal"), smoke=True)
     prepare_artifacts(the_plan, tmp_path, log=lambda *_: None)
@@ -191,7 +192,7 @@ def test_resume_with_a_corrupt_knowledge_module(tmp_path):
 @pytest.mark.slow
 def test_smoke_run_of_every_suite(tmp_path):
     """`all` includes every suite: each setting of each suite runs through the CLI at a tiny budget."""
-    from suites.registry import list_suites, load_suite
+    from suites.definition.registry import list_suites, load_suite
 
     out = cli("run", "all", "--smoke", "--num-cpus", "2", "--out", str(tmp_path / "all"))
     assert out.returncode == 0, out.stdout + out.stderr

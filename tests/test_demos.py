@@ -4,14 +4,15 @@ import zipfile
 import numpy as np
 import pytest
 
-from suites import demos as D
+from suites.execution.demos import collect
+from suites.store import demos as D
 from suites.envs.cartpole import make_cartpole
 from suites.experts import cartpole_controller
 
 
 @pytest.fixture()
 def small(tmp_path):
-    demos = D.collect(cartpole_controller, make_cartpole(), 300, 5, {"task": "cartpole", "expert": "controller",
+    demos = collect(cartpole_controller, make_cartpole(), 300, 5, {"task": "cartpole", "expert": "controller",
                                                                      "physics": {"pole_length": 1.0}})
     path = tmp_path / "d.npz"
     D.save(demos, path)

@@ -33,16 +33,6 @@ def agent_transition(rng, obs_dim: int = 4, value: float | None = None) -> Trans
     return Transition(obs, action, 1.0, obs + 1, 0.99, 3.0, obs + 2, 0.97)
 
 
-@pytest.fixture(scope="module")
-def cartpole_demos():
-    from suites.demos import collect
-    from suites.envs.cartpole import make_cartpole
-    from suites.experts import load_expert
-
-    policy, meta = load_expert("cartpole", "ppo")
-    return collect(policy, make_cartpole(), 2000, 0, meta)
-
-
 def greedy_returns(agent, episodes: int, seed: int) -> list[float]:
     from suites.envs.cartpole import make_cartpole
 

@@ -63,4 +63,6 @@ def test_save_load_and_explain(tmp_path, cartpole_demos):
     assert rows[0]["count"] == max(r["count"] for r in rows)
     assert set(rows[0]) == {*NAMES, "count", "P(left)", "P(right)"}
     assert rows[0]["x"] in ("Negative", "Small", "Positive")
-    assert "| x | x_dot | theta | theta_dot | count | P(left) | P(right) |" in back.explain_markdown()
+    from suites.analysis.report import knowledge_markdown
+
+    assert "| x | x_dot | theta | theta_dot | count | P(left) | P(right) |" in knowledge_markdown(back)

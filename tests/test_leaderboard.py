@@ -1,8 +1,8 @@
 import numpy as np
 import pandas as pd
 
-from suites.html import markdown_to_html
-from suites.leaderboard import bootstrap_ranks, leaderboard, to_markdown
+from suites.analysis.html import markdown_to_html
+from suites.analysis.leaderboard import bootstrap_ranks, leaderboard, to_markdown
 
 
 def test_bootstrap_ranks_share_ties_and_order_clear_winners():

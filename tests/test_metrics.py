@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 
-from suites import metrics
+from suites.analysis import metrics
 
 
 def test_jump_start_and_final():

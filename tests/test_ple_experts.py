@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from rlbnk.abstraction import Abstraction, niw_search
-from suites import demos as demo_files
+from suites.execution.demos import collect
 from suites.envs import make_env
 from suites.envs.ple import Catcher, FlappyBird
 from suites.experts import available, load_expert
 from suites.experts.ple import FlappyBirdController, catcher_controller, flappybird_controller
-from suites.registry import load_suite, load_tasks
+from suites.definition.registry import load_suite, load_tasks
 
 PAPER_GRIDS = {  # the paper's Tables 3 and 4
     "catcher": {"distance_x": [7, 9, 11, 13, 15], "height_y": [34, 36, 38, 40, 42], "velocity_v": [3, 4, 5, 6, 7]},
@@ -168,7 +168,7 @@ def test_flappybird_features(tasks):
 def test_niw_on_demonstrations(tasks, name):
     task = tasks[name]
     policy, meta = load_expert(name, task.expert)
-    demos = demo_files.collect(policy, make_env(task), task.demo_pairs, 0, {"task": name, "expert_info": meta})
+    demos = collect(policy, make_env(task), task.demo_pairs, 0, {"task": name, "expert_info": meta})
     assert len(demos) == task.demo_pairs and demos.obs.shape == (task.demo_pairs, task.obs_dim)
     assert not demos.terminated.any()  # the expert does not die (nor lose a life's last fruit)
     table = niw_search(features_of(task, demos.obs), task.physical_rank(demos.actions), task.niw_grid,
@@ -184,7 +184,7 @@ def test_niw_on_demonstrations(tasks, name):
 
 def test_catcher_demonstrations_say_move_towards_the_fruit(tasks):
     task = tasks["catcher"]
-    demos = demo_files.collect(catcher_controller, make_env(task), task.demo_pairs, 0, {})
+    demos = collect(catcher_controller, make_env(task), task.demo_pairs, 0, {})
     dx = features_of(task, demos.obs)[:, 0]
     assert set(demos.actions[dx >= 7].tolist()) == {Catcher.ACTION_RIGHT}
     assert set(demos.actions[dx <= -7].tolist()) == {Catcher.ACTION_LEFT}

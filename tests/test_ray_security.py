@@ -1,6 +1,6 @@
 """The local Ray as `run` starts it: clients without its token are refused, and no port leaves loopback.
 
-A head process calls ``suites.raysession.start`` (what the runner calls) and stays up; clients in
+A head process calls ``suites.execution.raysession.start`` (what the runner calls) and stays up; clients in
 other processes connect to its GCS at 127.0.0.1. Every client keeps Ray on loopback
 (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``), so no test traffic goes to the machine's other addresses,
 and runs with an empty home folder, so a token under ``~/.ray`` cannot stand in for the run's.
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 HEAD = textwrap.dedent("""
     import json, os, sys
-    from suites import raysession
+    from suites.execution import raysession
     info = raysession.start(num_cpus=1)
     import ray
     print(json.dumps({"gcs": ray.get_runtime_context().gcs_address,

@@ -2,7 +2,7 @@ import textwrap
 
 import pytest
 
-from suites.registry import DefinitionError, list_suites, load_methods, load_suite, load_tasks
+from suites.definition.registry import DefinitionError, list_suites, load_methods, load_suite, load_tasks
 
 GOOD = """
 description = "test"
@@ -86,7 +86,7 @@ def test_bad_method_definitions(tmp_path):
 
 
 def test_bad_task_definition(tmp_path):
-    from suites.registry import CONFIG_DIR
+    from suites.definition.registry import CONFIG_DIR
 
     good = (CONFIG_DIR / "tasks.toml").read_text()
     path = write(tmp_path, good.replace("theta_dot = 0.0\n", ""), "tasks.toml")

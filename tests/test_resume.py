@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from processes import kill_session, session_pids
-from suites import results
+from suites.store import runs as results
 
 ROOT = Path(__file__).resolve().parent.parent
 ARGS = ["run", "normal", "--smoke", "--seeds", "2", "--episodes", "15", "--num-cpus", "2", "--no-report"]

@@ -1,24 +1,18 @@
-"""suites.stats against hand-computed values and scipy references."""
+"""suites.analysis.stats against hand-computed values and scipy references."""
 
 import math
-import warnings
 
 import numpy as np
 import pytest
 from scipy import stats as st
 
-from suites import stats
+from suites.analysis import stats
 
 A = np.array([1.0, 2.0, 3.0, 4.0])   # mean 2.5, var (ddof=1) 5/3
 B = np.array([3.0, 5.0, 7.0])        # mean 5,   var (ddof=1) 4
 
 
-@pytest.fixture(autouse=True)
-def no_warnings():
-    """Degenerate inputs must not spam warnings: any warning fails the test."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        yield
+pytestmark = pytest.mark.usefixtures("no_warnings")  # degenerate inputs must not spam warnings
 
 
 # ---------------------------------------------------------------------------------------- aggregates

@@ -4,11 +4,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from suites import results
-from suites.artifacts import ArtifactError
-from suites.registry import load_suite
-from suites.runner import plan, prepare_artifacts
-from suites.trial import make_spec, run_trial
+from suites.store import runs as results
+from suites.store.knowledge import ArtifactError
+from suites.definition.registry import load_suite
+from suites.execution.runner import plan, prepare_artifacts
+from suites.execution.trial import make_spec, run_trial
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +93,7 @@ def test_generalization_learns_in_the_target_with_source_knowledge(tmp_path):
     by_method = {s["method"]["name"]: s for s in specs}
     switch = by_method["rlbnk_switch"]
     assert switch["setting"]["physics"]["pole_length"] == 3.0
-    from suites.demos import load
+    from suites.store.demos import load
 
     demos = load(switch["demos_path"])
     assert demos.meta["physics"] == {"pole_length": 1.0, "cart_mass": 1.0}  # source MDP
@@ -132,7 +132,7 @@ def test_noise_setting_adds_evaluation_rows_per_phi(tmp_path):
 def test_a_failing_trial_is_retried_marked_failed_and_the_others_finish(tmp_path):
     import dataclasses
 
-    from suites.runner import Plan, execute
+    from suites.execution.runner import Plan, execute
 
     the_plan = plan(load_suite("normal"), seeds=1, episodes=5, smoke=True)
     good = next(t for t in the_plan.trials if t.method.name == "ppo")

@@ -90,7 +90,7 @@ def test_noisy_observation_wrapper_adds_noise_to_what_the_agent_sees():
 
 
 def test_batched_noise_evaluation_matches_its_contract():
-    from suites.evaluation import make_vector_cartpole, noisy_returns
+    from suites.execution.evaluation import make_vector_cartpole, noisy_returns
 
     envs = make_vector_cartpole(16, {}, 50)
     right = lambda obs: np.ones(len(obs), dtype=np.int64)  # noqa: E731 - always push right: falls quickly

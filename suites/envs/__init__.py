@@ -11,7 +11,7 @@ from suites.envs.cartpole import make_cartpole
 
 
 def make_env(task, physics: dict | None = None) -> gym.Env:
-    """The environment of a :class:`suites.registry.Task` with the given physics (defaults: the task's)."""
+    """The environment of a :class:`suites.definition.registry.Task` with the given physics (defaults: the task's)."""
     physics = {**task.physics, **(physics or {})}
     if task.env == "cartpole":
         return make_cartpole(**physics, max_episode_steps=task.max_episode_steps)

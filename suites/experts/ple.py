@@ -2,11 +2,11 @@
 
 Both act on the observation vector alone (PLE's ``getGameState()`` in the env's ``STATE_KEYS``
 order), keep no state between calls and never touch the environment, so they can be called on
-any observation, in any order, as the demonstrator of ``suites.demos.collect``.
+any observation, in any order, as the demonstrator of ``suites.execution.demos.collect``.
 
 Catcher (``catcher_controller``)
     ``dx = fruit_x - player_x``: right if ``dx > 0``, left if ``dx < 0``, no-op if 0.
-    ``player_x`` is the paddle's *centre* (ple-games.md 2.2/2.7: the paddle rect spans
+    ``player_x`` is the paddle's *centre* (docs/ple-games.md 2.2/2.7: the paddle rect spans
     ``px - pw//2 .. px - pw//2 + pw``), and ``fruit_x`` the fruit's centre, so steering the centre
     onto the fruit is right; the catch window is ``-8 < dx < 9`` at 64 x 64 (spec 2.5). Measured
     over 100 episodes of 1000 steps (seeds 0..99): mean return 29.16 (min 28), no fruit missed;
@@ -14,7 +14,7 @@ Catcher (``catcher_controller``)
 
 FlappyBird (``flappybird_controller``)
     A reactive controller with a short model-based lookahead on the *observation*: it simulates
-    the bird's own dynamics exactly as PLE steps them (ple-games.md 3.4/3.5) against the two pipes
+    the bird's own dynamics exactly as PLE steps them (docs/ple-games.md 3.4/3.5) against the two pipes
     the observation shows, and plays the first action of a safe flight found by a depth-first
     search, trying first what a simple hover rule would do. Nothing hidden is used: no copy of
     the environment, no future pipes beyond "next next" (the third pipe cannot reach the hit zone

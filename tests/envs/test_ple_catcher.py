@@ -1,11 +1,9 @@
 """Tests of the headless PLE Catcher against real-PLE traces and the spec's numbers
-(``ple-games.md`` section 2)."""
+(``docs/ple-games.md`` section 2)."""
 
 from __future__ import annotations
 
-import json
 import random
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -14,28 +12,9 @@ from gymnasium.utils.env_checker import check_env
 
 from suites.envs.ple import ENV_IDS, Catcher, register_envs, round_half_away
 
-TRACE_DIR = Path(__file__).parent.parent / "data" / "ple_traces"
-CATCHER_TRACES = sorted(TRACE_DIR.glob("catcher_*.json"))
+GAME = "catcher"  # the real-PLE traces of tests/data/ple_traces this module replays (conftest.py)
 
 LEFT, RIGHT, NOOP = Catcher.ACTION_LEFT, Catcher.ACTION_RIGHT, Catcher.ACTION_NOOP
-
-
-def replay(env, trace):
-    """Replay a trace the way it was recorded: ``PLE(Game(), rng=seed)``, then
-    ``act(getActionSet()[a])`` per step and ``reset_game()`` after each game over.
-    States, rewards and done flags must match exactly."""
-    _, info = env.reset(seed=trace["seed"])
-    assert info["state"] == trace["initial_state"]
-    for i, rec in enumerate(trace["steps"]):
-        obs, reward, terminated, truncated, info = env.step(rec["a"])
-        assert info["state"] == rec["s"], f"step {i}"
-        assert reward == rec["r"], f"step {i}"
-        assert terminated == rec["done"], f"step {i}"
-        assert not truncated
-        assert obs.tolist() == [rec["s"][k] for k in env.STATE_KEYS], f"step {i}"
-        if rec["done"]:
-            _, info = env.reset()
-            assert info["state"] == rec["reset_state"], f"reset after step {i}"
 
 
 def states(env, actions):
@@ -48,13 +27,11 @@ def set_state(env, px, vel, fx, fy):
 
 
 # ---------------------------------------------------------------- real PLE traces
-def test_traces_present():
-    assert CATCHER_TRACES, f"no Catcher traces in {TRACE_DIR}"
+def test_traces_present(traces):
+    assert all(t["game"] == GAME for t in traces)
 
 
-@pytest.mark.parametrize("path", CATCHER_TRACES, ids=lambda p: p.name)
-def test_replay_real_ple_trace(path):
-    trace = json.loads(path.read_text())
+def test_replay_real_ple_trace(trace, replay):
     assert trace["game"] == "catcher"
     replay(Catcher(max_steps=None, **trace["kwargs"]), trace)
 
@@ -173,9 +150,8 @@ def test_round_half_away_from_zero():
         Catcher(int_conversion="floor")
 
 
-def test_reward_overrides():
-    path = CATCHER_TRACES[0]
-    trace = json.loads(path.read_text())
+def test_reward_overrides(traces):
+    trace = traces[0]
     custom = {"positive": 2.0, "negative": -0.5, "loss": -10.0, "tick": 0.25}
     env = Catcher(max_steps=None, reward_values=custom)
     env.reset(seed=trace["seed"])

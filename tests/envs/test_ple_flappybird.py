@@ -1,11 +1,9 @@
 """Tests of the headless PLE FlappyBird against real-PLE traces and the spec's
-numbers (``ple-games.md`` section 3)."""
+numbers (``docs/ple-games.md`` section 3)."""
 
 from __future__ import annotations
 
-import json
 import random
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -14,28 +12,9 @@ from gymnasium.utils.env_checker import check_env
 
 from suites.envs.ple import ENV_IDS, FlappyBird, register_envs
 
-TRACE_DIR = Path(__file__).parent.parent / "data" / "ple_traces"
-FLAPPY_TRACES = sorted(TRACE_DIR.glob("flappybird_*.json"))
+GAME = "flappybird"  # the real-PLE traces of tests/data/ple_traces this module replays (conftest.py)
 
 FLAP, NOOP = FlappyBird.ACTION_FLAP, FlappyBird.ACTION_NOOP
-
-
-def replay(env, trace):
-    """Replay a trace the way it was recorded: ``PLE(Game(), rng=seed)``, then
-    ``act(getActionSet()[a])`` per step and ``reset_game()`` after each game over.
-    States, rewards and done flags must match exactly."""
-    _, info = env.reset(seed=trace["seed"])
-    assert info["state"] == trace["initial_state"]
-    for i, rec in enumerate(trace["steps"]):
-        obs, reward, terminated, truncated, info = env.step(rec["a"])
-        assert info["state"] == rec["s"], f"step {i}"
-        assert reward == rec["r"], f"step {i}"
-        assert terminated == rec["done"], f"step {i}"
-        assert not truncated
-        assert obs.tolist() == [rec["s"][k] for k in env.STATE_KEYS], f"step {i}"
-        if rec["done"]:
-            _, info = env.reset()
-            assert info["state"] == rec["reset_state"], f"reset after step {i}"
 
 
 def pipe_policy(state, margin=35):
@@ -55,22 +34,18 @@ def run_noop_episode(env):
 
 
 # ---------------------------------------------------------------- real PLE traces
-def test_traces_present():
-    assert FLAPPY_TRACES, f"no FlappyBird traces in {TRACE_DIR}"
+def test_traces_present(traces):
+    assert all(t["game"] == GAME for t in traces)
 
 
-@pytest.mark.parametrize("path", FLAPPY_TRACES, ids=lambda p: p.name)
-def test_replay_real_ple_trace(path):
-    trace = json.loads(path.read_text())
+def test_replay_real_ple_trace(trace, replay):
     assert trace["game"] == "flappybird"
     replay(FlappyBird(max_steps=None, **trace["kwargs"]), trace)
 
 
-@pytest.mark.parametrize("path", FLAPPY_TRACES, ids=lambda p: p.name)
-def test_replay_trace_in_round_mode(path):
+def test_replay_trace_in_round_mode(trace, replay):
     # Until a pipe is recycled every position is an integer, so both conversions
     # agree (spec 3.7); the traces' episodes all end before a recycle.
-    trace = json.loads(path.read_text())
     replay(FlappyBird(max_steps=None, int_conversion="round", **trace["kwargs"]), trace)
 
 
@@ -206,8 +181,8 @@ def test_ceiling_and_ground_kill():
 
 
 # ----------------------------------------------------------------------- options
-def test_reward_overrides():
-    trace = json.loads(FLAPPY_TRACES[0].read_text())
+def test_reward_overrides(traces):
+    trace = traces[0]
     env = FlappyBird(max_steps=None, reward_values={"positive": 3.0, "loss": -1.5, "tick": 0.5})
     env.reset(seed=trace["seed"])
     mapping = {0.0: 0.5, 1.0: 3.5, -5.0: -1.0, -4.0: 2.0}

@@ -5,7 +5,7 @@ Importing this package registers the Gymnasium ids
 * ``"PLE-Catcher-v0"``    -> :class:`Catcher`    (``Discrete(3)``: 0 left, 1 right, 2 no-op)
 * ``"PLE-FlappyBird-v0"`` -> :class:`FlappyBird` (``Discrete(2)``: 0 flap, 1 no-op)
 
-Both follow real PLE exactly by default (spec ``ple-games.md``); keyword arguments
+Both follow real PLE exactly by default (spec ``docs/ple-games.md``); keyword arguments
 of ``gymnasium.make`` go to the class constructors. No step limit is added by the
 registration: the classes truncate themselves after ``max_steps`` steps.
 """

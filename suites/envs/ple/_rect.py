@@ -1,8 +1,8 @@
 """Helpers shared by the PLE games: pygame-``Rect`` integer conversion, PLE's
-default rewards, seeding and numpy drawing.
+default rewards and numpy drawing (the game base class is in ``_game.py``).
 
 Positions that PLE keeps in a ``pygame.Rect`` are integers; how a float becomes
-an int depends on the pygame version (spec ``ple-games.md`` section 0):
+an int depends on the pygame version (spec ``docs/ple-games.md`` section 0):
 
 * ``"trunc"`` (default): truncation toward zero, as in pygame <= 2.2, pygame 1.9.x
   and pygame-ce (the behaviour PLE was written against).

@@ -1,7 +1,7 @@
 """PLE Catcher as a headless, pure-Python/numpy Gymnasium environment.
 
 Reproduces ``ple/games/catcher.py`` of PyGame-Learning-Environment exactly (state,
-reward, termination and RNG use), as specified in ``ple-games.md`` section 2.
+reward, termination and RNG use), as specified in ``docs/ple-games.md`` section 2.
 """
 
 from __future__ import annotations
@@ -12,20 +12,20 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from suites.envs.ple._rect import fill_rect, get_int_conversion, make_rewards
+from suites.envs.ple._game import FPS, PLEGame
+from suites.envs.ple._rect import fill_rect
 
 __all__ = ["Catcher"]
 
-_FPS = 30
 #: Frame duration in ms: PLE's ``force_fps`` tick is exactly 1000.0 / fps (spec section 0).
-_DT_MS = 1000.0 / _FPS
+_DT_MS = 1000.0 / FPS
 
 _BACKGROUND = (0, 0, 0)
 _PADDLE_COLOR = (255, 255, 255)
 _FRUIT_COLOR = (255, 120, 120)
 
 
-class Catcher(gym.Env):
+class Catcher(PLEGame):
     """PLE Catcher: move a paddle along the bottom of the screen to catch falling fruit.
 
     Observation: ``getGameState()`` of PLE as a vector in the order ``STATE_KEYS``:
@@ -76,8 +76,6 @@ class Catcher(gym.Env):
         dtype: observation dtype, float64 (exact) by default.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": _FPS}
-
     STATE_KEYS = ("player_x", "player_vel", "fruit_x", "fruit_y")
     ACTION_NAMES = ("left", "right", "noop")
     ACTION_LEFT = 0
@@ -97,22 +95,8 @@ class Catcher(gym.Env):
         render_mode: str | None = None,
         dtype: Any = np.float64,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"unsupported render_mode {render_mode!r}")
-        if frame_skip < 1:
-            raise ValueError("frame_skip must be >= 1")
-        if max_steps is not None and max_steps < 1:
-            raise ValueError("max_steps must be >= 1 or None")
-        self.width = int(width)
-        self.height = int(height)
+        super().__init__(width, height, frame_skip, reward_values, int_conversion, max_steps, render_mode, dtype)
         self.init_lives = int(init_lives)
-        self.frame_skip = int(frame_skip)
-        self.max_steps = max_steps
-        self.render_mode = render_mode
-        self.int_conversion = int_conversion
-        self.rewards = make_rewards(reward_values)
-        self._conv = get_int_conversion(int_conversion)
-        self._dtype = np.dtype(dtype)
 
         w, h = self.width, self.height
         # Sizes use PLE's percent_round_int, i.e. np.round (half to even) (spec 2.1).
@@ -152,14 +136,10 @@ class Catcher(gym.Env):
             low.astype(self._dtype), high.astype(self._dtype), dtype=self._dtype
         )
 
-        self._rng: np.random.RandomState | None = None
         self._px = 0
         self._vel = 0.0
         self._fx = 0
         self._fy = 0
-        self._lives = 0
-        self._score = 0.0
-        self._steps = 0
 
     # ----------------------------------------------------------------- game logic
     def _spawn_fruit(self) -> None:
@@ -194,9 +174,7 @@ class Catcher(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode. With ``seed``: a fresh ``RandomState(seed)`` (like a new
         ``PLE(..., rng=seed)``); without: continue the RNG (like ``reset_game()``)."""
-        super().reset(seed=seed)
-        if seed is not None or self._rng is None:
-            self._rng = np.random.RandomState(seed)
+        self._seed(seed)
         self._init_game()
         return self._obs(), {"state": self._state()}
 
@@ -249,31 +227,14 @@ class Catcher(gym.Env):
             reward += score - score_before  # PLE: change of the accumulated score
         self._px, self._vel, self._fx, self._fy = px, vel, fx, fy
         self._lives, self._score = lives, score
-        self._steps += 1
-        truncated = self.max_steps is not None and self._steps >= self.max_steps
+        truncated = self._count_step()
         obs = np.array((px, vel, fx, fy), dtype=self._dtype)
         info = {"state": {"player_x": px, "player_vel": vel, "fruit_x": fx, "fruit_y": fy}}
         return obs, reward, lives == 0, truncated, info
 
-    @property
-    def lives(self) -> int:
-        """Lives left in the current episode."""
-        return self._lives
-
-    @property
-    def score(self) -> float:
-        """PLE's accumulated score (sum of the episode's rewards)."""
-        return self._score
-
-    def get_state(self) -> dict[str, float]:
-        """PLE ``getGameState()`` of the current frame."""
-        return self._state()
-
-    def render(self):
-        """Return an (height, width, 3) uint8 frame: paddle and fruit drawn at their
-        collision rects (PLE's sprite offset quirk, spec section 0, is not copied)."""
-        if self.render_mode != "rgb_array":
-            return None
+    def _draw(self) -> np.ndarray:
+        """Paddle and fruit drawn at their collision rects (PLE's sprite offset quirk, spec
+        section 0, is not copied)."""
         frame = np.empty((self.height, self.width, 3), dtype=np.uint8)
         frame[:] = _BACKGROUND
         fill_rect(

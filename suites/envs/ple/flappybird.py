@@ -1,7 +1,7 @@
 """PLE FlappyBird as a headless, pure-Python/numpy Gymnasium environment.
 
 Reproduces ``ple/games/flappybird/__init__.py`` of PyGame-Learning-Environment
-exactly (state, reward, termination and RNG use), as specified in ``ple-games.md``
+exactly (state, reward, termination and RNG use), as specified in ``docs/ple-games.md``
 section 3, including the velocity carried over between episodes.
 """
 
@@ -13,11 +13,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from suites.envs.ple._rect import fill_rect, get_int_conversion, make_rewards
+from suites.envs.ple._game import PLEGame
+from suites.envs.ple._rect import fill_rect
 
 __all__ = ["FlappyBird"]
-
-_FPS = 30  # PLE's FlappyBird only allows fps 30 (spec section 1)
 
 # Sprite sizes in px, from PLE's PNG assets (spec 3.1).
 _BIRD_W, _BIRD_H = 34, 24
@@ -35,7 +34,7 @@ _GROUND_COLOR = (222, 216, 149)
 _BIRD_COLOR = (250, 200, 40)
 
 
-class FlappyBird(gym.Env):
+class FlappyBird(PLEGame):
     """PLE FlappyBird: flap to keep the bird between the pipes.
 
     Observation: ``getGameState()`` of PLE as a vector in the order ``STATE_KEYS``
@@ -97,8 +96,6 @@ class FlappyBird(gym.Env):
         dtype: observation dtype, float64 (exact) by default.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": _FPS}
-
     STATE_KEYS = (
         "player_y",
         "player_vel",
@@ -125,22 +122,8 @@ class FlappyBird(gym.Env):
         render_mode: str | None = None,
         dtype: Any = np.float64,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"unsupported render_mode {render_mode!r}")
-        if frame_skip < 1:
-            raise ValueError("frame_skip must be >= 1")
-        if max_steps is not None and max_steps < 1:
-            raise ValueError("max_steps must be >= 1 or None")
-        self.width = int(width)
-        self.height = int(height)
+        super().__init__(width, height, frame_skip, reward_values, int_conversion, max_steps, render_mode, dtype)
         self.pipe_gap = int(pipe_gap)
-        self.frame_skip = int(frame_skip)
-        self.max_steps = max_steps
-        self.render_mode = render_mode
-        self.int_conversion = int_conversion
-        self.rewards = make_rewards(reward_values)
-        self._conv = get_int_conversion(int_conversion)
-        self._dtype = np.dtype(dtype)
 
         w, h, gap = self.width, self.height, self.pipe_gap
         self.bird_x = int(0.2 * w)
@@ -178,7 +161,6 @@ class FlappyBird(gym.Env):
             low.astype(self._dtype), high.astype(self._dtype), dtype=self._dtype
         )
 
-        self._rng: np.random.RandomState | None = None
         # Bird.
         self._y: float = 0.0
         self._vel: float = 0.0
@@ -191,9 +173,6 @@ class FlappyBird(gym.Env):
         self._pipe_gap_y = [0, 0, 0]
         self._pipe_rx = [0, 0, 0]
         self._lead = 0  # index of the leftmost pipe; pipes stay in cyclic x order
-        self._lives = 0
-        self._score = 0.0
-        self._steps = 0
 
     # ----------------------------------------------------------------- game logic
     def _draw_gap(self) -> int:
@@ -259,9 +238,7 @@ class FlappyBird(gym.Env):
         """Start an episode. With ``seed``: a fresh ``RandomState(seed)`` and a fresh
         bird (velocity 0), like a new ``PLE(..., rng=seed)``; without: continue the
         RNG and keep the bird's velocity, like ``reset_game()``."""
-        super().reset(seed=seed)
-        if seed is not None or self._rng is None:
-            self._rng = np.random.RandomState(seed)
+        if self._seed(seed):
             self._construct()
         self._init_game()
         state = self._state()
@@ -341,8 +318,7 @@ class FlappyBird(gym.Env):
         self._flapped, self._thrusting = flapped, thrusting
         self._bird_top, self._bird_rect_left = bird_top, bird_left
         self._lives, self._score = lives, score
-        self._steps += 1
-        truncated = self.max_steps is not None and self._steps >= self.max_steps
+        truncated = self._count_step()
         state = self._state()
         obs = np.array(tuple(state.values()), dtype=self._dtype)
         return obs, reward, lives <= 0, truncated, {"state": state}
@@ -352,20 +328,8 @@ class FlappyBird(gym.Env):
         """Lives left (PLE starts each episode with 1; it can go negative)."""
         return self._lives
 
-    @property
-    def score(self) -> float:
-        """PLE's accumulated score (sum of the episode's rewards)."""
-        return self._score
-
-    def get_state(self) -> dict[str, float]:
-        """PLE ``getGameState()`` of the current frame."""
-        return self._state()
-
-    def render(self):
-        """Return an (height, width, 3) uint8 frame: pipes, ground and the bird drawn
-        at their collision geometry (not PLE's sprites)."""
-        if self.render_mode != "rgb_array":
-            return None
+    def _draw(self) -> np.ndarray:
+        """Pipes, ground and the bird drawn at their collision geometry (not PLE's sprites)."""
         h, w = self.height, self.width
         frame = np.empty((h, w, 3), dtype=np.uint8)
         frame[:] = _SKY

@@ -1,4 +1,4 @@
-"""The result store: one run folder per run, tidy per-episode records, a manifest.
+"""A run folder: one per run, tidy per-episode records, a manifest.
 
     <run_dir>/manifest.json        resolved suite, versions, git commit, machine, seeds, trials, artifacts
     <run_dir>/trials/<id>.parquet  the records of one finished trial (written by the trial, atomically)
@@ -25,6 +25,11 @@ WALL_TIME_COLUMNS = ["wall_time"]  # the only fields allowed to differ between t
 
 
 RUN_FORMAT = 1  # bumped when the run folder's layout or the manifest's fields change
+
+
+def trial_id(setting: str, method: str, seed: int) -> str:
+    """The name of one trial's files in ``trials/``."""
+    return f"{setting}__{method}__seed{seed}"
 
 
 class RunDirError(Exception):

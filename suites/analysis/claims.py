@@ -1,7 +1,5 @@
-"""The paper's claims as data, and their verdicts on our runs.
+"""The verdicts of the paper's claims (:mod:`suites.definition.claims`) on our runs.
 
-The registry ``suites/config/claims.toml`` lists each claim of the paper's section 5 as a
-``[[claims]]`` entry (fields documented at the top of that file). :func:`load_claims` validates it;
 :func:`evaluate_claims` tests every claim on a per-seed table; :func:`verdict_markdown` renders the
 result.
 
@@ -16,7 +14,7 @@ A *test* compares the method's per-seed values ``a`` with the baseline's ``b`` i
 one-sided in the claimed ``direction`` (H1: ``a > b`` for "greater", ``a < b`` for "less"):
 
 - ``test = "welch"``: Welch's t-test; the interval is a 95% bootstrap CI of ``mean(a) - mean(b)``
-  (the two arms resampled independently, :func:`suites.stats.stratified_bootstrap_ci`, fixed seed).
+  (the two arms resampled independently, :func:`suites.analysis.stats.stratified_bootstrap_ci`, fixed seed).
 - ``test = "mannwhitney_censored"`` (``episodes_to_solved``): Mann-Whitney U with never-reached =
   ``+inf`` (worse than any run that reached); the interval is the bootstrap CI of the probability of
   improvement ``P(a better than b)``, whose "no effect" value is 0.5.
@@ -24,14 +22,14 @@ one-sided in the claimed ``direction`` (H1: ``a > b`` for "greater", ``a < b`` f
 ``p`` is the p-value in the claimed direction and ``p_opposite`` the p-value in the other direction.
 All ``p`` of the tests evaluated together (every claim passed, every setting of a majority claim,
 the baseline slope of a trend claim; tests that cannot be run are left out) form one Holm family,
-and all ``p_opposite`` a second one (:func:`suites.stats.holm`). A test is
+and all ``p_opposite`` a second one (:func:`suites.analysis.stats.holm`). A test is
 
 - **reproduced** when its Holm-adjusted ``p <= alpha``;
 - **not reproduced** when its Holm-adjusted ``p_opposite <= alpha`` (significant evidence the other
   way) *or* its CI lies entirely on the wrong side of "no effect" (for "greater": high < 0, or
   high < 0.5 for the PoI interval; for "less": low > 0, or high < 0.5 for the PoI interval);
 - **inconclusive** otherwise, including when a p-value does not exist (fewer than 2 seeds on a side,
-  or all values tied: see :mod:`suites.stats`).
+  or all values tied: see :mod:`suites.analysis.stats`).
 
 A *claim* gets the verdict of its test(s):
 
@@ -43,7 +41,7 @@ A *claim* gets the verdict of its test(s):
   alpha), the mean over settings of the per-setting differences, Hedges' g and PoI, and the
   stratified bootstrap CI (resampling within each setting and arm) of that mean difference.
 - ``kind = "trend"`` (over ordered settings): per-seed values are regressed on the setting's
-  position 0, 1, 2, ... (:func:`suites.stats.slope_test`). The baseline's slope is tested one-sided
+  position 0, 1, 2, ... (:func:`suites.analysis.stats.slope_test`). The baseline's slope is tested one-sided
   in ``direction`` (this p enters the Holm family); the method's slope is tested in the same
   direction *without* correction (not correcting makes "the method's slope is not significant"
   harder to obtain, so the claim is not helped by the multiplicity of the others).
@@ -61,7 +59,7 @@ method is better than the baseline in the claimed direction (PoI, 0.5 = no effec
 Seeds needed (inconclusive claims only): seeds per arm for 80% power in the claimed direction at
 the Bonferroni level ``alpha / m`` (``m`` = size of the Holm family, a conservative stand-in for the
 Holm threshold a test would face), treating the observed effect as the truth:
-:func:`suites.stats.seeds_needed` for Welch, :func:`suites.stats.seeds_needed_poi` (Noether) for
+:func:`suites.analysis.stats.seeds_needed` for Welch, :func:`suites.analysis.stats.seeds_needed_poi` (Noether) for
 the censored test, the k-th smallest per-setting number for a majority claim, and for a trend
 ``n_per_setting * ((z_{1-alpha/m} + z_0.8) * stderr / |slope|)^2`` for the baseline's slope. ``inf``
 when the observed effect points the wrong way.
@@ -70,26 +68,16 @@ when the observed effect points the wrong way.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
-from suites import stats
-from suites.registry import DefinitionError
+from suites.analysis import stats
+from suites.analysis.tables import markdown_table
+from suites.definition.claims import CENSORED_METRICS, Claim, load_claims
 
-CLAIMS_PATH = Path(__file__).parent / "config" / "claims.toml"
-
-FIELDS = ("id", "text", "kind", "setting", "settings", "metric", "method", "baseline", "direction", "test",
-          "alpha", "note")
-KINDS = ("compare", "majority", "trend")
-METRICS = ("jump_start", "final", "auc", "episodes_to_solved", "eval_return")
-CENSORED_METRICS = ("episodes_to_solved",)
-DIRECTIONS = ("greater", "less")
-TESTS = ("welch", "mannwhitney_censored", "linregress")
 VERDICTS = ("reproduced", "not reproduced", "inconclusive", "not run")
 POWER = 0.8
 
@@ -97,132 +85,6 @@ COLUMNS = ["id", "kind", "text", "settings", "metric", "method", "baseline", "di
            "n_method", "n_baseline", "center", "mean_method", "mean_baseline", "difference", "hedges_g", "poi",
            "ci_of", "ci_low", "ci_high", "p", "p_holm", "p_opposite", "p_opposite_holm", "seeds_needed",
            "verdict", "detail"]
-
-
-class ClaimDefinitionError(DefinitionError, ValueError):
-    """A claims file that cannot be used; the message is one line naming file, claim, field and what is allowed."""
-
-
-@dataclass(frozen=True)
-class Claim:
-    id: str
-    text: str
-    kind: str
-    settings: tuple[str, ...]
-    metric: str
-    method: str
-    baseline: str
-    direction: str
-    test: str
-    alpha: float = 0.05
-    note: str = ""
-
-    @property
-    def setting(self) -> str:
-        """The setting of a "compare" claim (the first of ``settings`` otherwise)."""
-        return self.settings[0]
-
-
-# ------------------------------------------------------------------------------------------ loading
-def _fail(path, cid: str, field: str, problem: str):
-    msg = f"{path}: claim '{cid}': field '{field}': {problem}"
-    raise ClaimDefinitionError(" ".join(msg.split()))
-
-
-def _claim(path, i: int, table, seen: set) -> Claim:
-    cid = table.get("id") if isinstance(table, dict) and isinstance(table.get("id"), str) else f"#{i + 1}"
-    if not isinstance(table, dict):
-        _fail(path, cid, "claims", f"each entry must be a table, got {table!r}")
-    unknown = sorted(set(table) - set(FIELDS))
-    if unknown:
-        _fail(path, cid, unknown[0], f"unknown field; allowed: {', '.join(FIELDS)}")
-
-    def get(key, kind, default=None, choices=None):
-        if key not in table:
-            if default is None:
-                _fail(path, cid, key, "required field is missing")
-            return default
-        value = table[key]
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if not isinstance(value, kind) or isinstance(value, bool):
-            _fail(path, cid, key, f"must be {'a number' if kind is float else 'a string'}, got {value!r}")
-        if choices is not None and value not in choices:
-            _fail(path, cid, key, f"{value!r} is not allowed; allowed: {', '.join(choices)}")
-        return value
-
-    get("id", str)
-    if not cid or cid != cid.strip() or any(c.isspace() for c in cid):
-        _fail(path, cid, "id", "must be a non-empty name without spaces")
-    if cid in seen:
-        _fail(path, cid, "id", "duplicate claim id; ids must be unique")
-    seen.add(cid)
-    text = get("text", str)
-    kind = get("kind", str, "compare", KINDS)
-    metric = get("metric", str, None, METRICS)
-    direction = get("direction", str, None, DIRECTIONS)
-    test = get("test", str, None, TESTS)
-    method, baseline = get("method", str), get("baseline", str)
-    alpha = get("alpha", float, 0.05)
-    note = get("note", str, "")
-    if not 0 < alpha < 1:
-        _fail(path, cid, "alpha", f"must be in (0, 1), got {alpha!r}")
-    if method == baseline:
-        _fail(path, cid, "baseline", f"must differ from method ({method!r})")
-
-    if kind == "compare":
-        if "settings" in table:
-            _fail(path, cid, "settings", "a compare claim names one `setting`; allowed for kind: majority, trend")
-        settings = (get("setting", str),)
-    else:
-        if "setting" in table:
-            _fail(path, cid, "setting", f"a {kind} claim takes a list `settings`; `setting` is for kind: compare")
-        if "settings" not in table:
-            _fail(path, cid, "settings", "required field is missing")
-        raw = table["settings"]
-        if not isinstance(raw, list) or not all(isinstance(s, str) for s in raw) or len(raw) < 2:
-            _fail(path, cid, "settings", f"must be a list of at least 2 setting names, got {raw!r}")
-        if len(set(raw)) != len(raw):
-            _fail(path, cid, "settings", f"setting names must be unique, got {raw!r}")
-        settings = tuple(raw)
-
-    if kind == "trend":
-        if test != "linregress":
-            _fail(path, cid, "test", f"{test!r} is not allowed for kind 'trend'; allowed: linregress")
-        if metric in CENSORED_METRICS:
-            _fail(path, cid, "metric", f"{metric!r} is not allowed for kind 'trend'; allowed: "
-                  f"{', '.join(m for m in METRICS if m not in CENSORED_METRICS)}")
-    elif test == "linregress":
-        _fail(path, cid, "test", "'linregress' is only for kind 'trend'; allowed: welch, mannwhitney_censored")
-    elif metric in CENSORED_METRICS and test != "mannwhitney_censored":
-        _fail(path, cid, "test",
-              f"{test!r} is not allowed for censored metric {metric!r}; allowed: mannwhitney_censored")
-    elif metric not in CENSORED_METRICS and test == "mannwhitney_censored":
-        _fail(path, cid, "test", "'mannwhitney_censored' is only for metric episodes_to_solved; allowed: welch")
-    return Claim(cid, text, kind, settings, metric, method, baseline, direction, test, alpha, note)
-
-
-def load_claims(path: str | Path | None = None) -> list[Claim]:
-    """Read and validate a claims registry (default: the shipped ``suites/config/claims.toml``).
-
-    Raises :class:`ClaimDefinitionError` (a ``ValueError``) with a one-line message naming the
-    file, the claim id (or ``#n`` for the n-th entry when it has no id), the field and what is allowed.
-    """
-    path = Path(path) if path is not None else CLAIMS_PATH
-    if not path.exists():
-        raise ClaimDefinitionError(f"{path}: file not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ClaimDefinitionError(" ".join(f"{path}: not valid TOML ({exc})".split())) from None
-    extra = sorted(set(data) - {"claims"})
-    if extra:
-        raise ClaimDefinitionError(f"{path}: top-level key '{extra[0]}': unknown; allowed: claims ([[claims]] entries)")
-    entries = data.get("claims")
-    if not isinstance(entries, list) or not entries:
-        raise ClaimDefinitionError(f"{path}: field 'claims': at least one [[claims]] entry is needed")
-    seen: set = set()
-    return [_claim(path, i, t, seen) for i, t in enumerate(entries)]
 
 
 # --------------------------------------------------------------------------------------- evaluation
@@ -496,10 +358,6 @@ def _fmt_p(p) -> str:
     return "<0.001" if p < 0.001 else f"{p:.3g}"
 
 
-def _cell(s: str) -> str:
-    return str(s).replace("|", "\\|").replace("\n", " ")
-
-
 def _effect(row) -> str:
     if row["verdict"] == "not run":
         return "n/a"
@@ -526,11 +384,10 @@ def verdict_markdown(table: pd.DataFrame) -> str:
 
     ``table``: the output of :func:`evaluate_claims`. "Seeds needed" is filled for inconclusive claims.
     """
-    head = ["claim id", "claim", "verdict", "effect", "95% CI", "p (Holm)", "seeds needed"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    header = ["claim id", "claim", "verdict", "effect", "95% CI", "p (Holm)", "seeds needed"]
+    rows = []
     for _, row in table.iterrows():
         seeds = _fmt(row["seeds_needed"], digits=6) if row["verdict"] == "inconclusive" else ""
-        cells = [row["id"], row["text"], f"**{row['verdict']}**", _effect(row), _ci(row),
-                 _fmt_p(row["p_holm"]) if row["verdict"] != "not run" else "n/a", seeds]
-        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
-    return "\n".join(lines) + "\n"
+        rows.append([row["id"], row["text"], f"**{row['verdict']}**", _effect(row), _ci(row),
+                     _fmt_p(row["p_holm"]) if row["verdict"] != "not run" else "n/a", seeds])
+    return markdown_table(header, rows) + "\n"

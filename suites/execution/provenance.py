@@ -17,7 +17,7 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parent.parent.parent  # the checkout
 LOCK_PATH = ROOT / "requirements.lock"
 PROJECT = "rlbnk-suite"
 NOT_LOCKED = {"pip", PROJECT}  # the installer itself and this checkout

@@ -27,20 +27,19 @@ from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
 from baselines.ppo import PPO, PPOConfig
 from rlbnk.policies import ConcatPolicy, SwitchPolicy, knowledge_action
-from suites import demos as demo_files
-from suites import results
-from suites.artifacts import key_of, load_knowledge
+from suites.definition.protocol import FINAL_EPISODES
+from suites.definition.registry import Method, Setting, config_class, load_tasks, noise_setting_name
 from suites.envs import make_env
 from suites.envs.wrappers import SparseReward, sparsify
+from suites.execution.artifacts import key_of
 from suites.experts import load_expert
-from suites.registry import Method, Setting, config_class, load_tasks, noise_setting_name
+from suites.store import demos as demo_files
+from suites.store import runs
+from suites.store.knowledge import load_knowledge
+from suites.store.runs import trial_id
 
 EVAL_SEED_OFFSET = 10_000  # fixed-policy evaluations never replay the demonstration episodes (seed 0)
 NOISE_SEED_OFFSET = 20_000
-
-
-def trial_id(setting: str, method: str, seed: int) -> str:
-    return f"{setting}__{method}__seed{seed}"
 
 
 def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seed: int, episodes: int,
@@ -64,7 +63,7 @@ def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seed:
         "demos_path": None if demos_path is None else str(demos_path),
         "knowledge_path": None if knowledge_path is None else str(knowledge_path),
         "cache_dir": str(cache_dir or Path(run_dir) / "artifacts"),
-        "calibrate": calibrate,  # time suites.calibration before and after (the gate's speed check)
+        "calibrate": calibrate,  # time suites.execution.calibration before and after (the gate's speed check)
     }
 
 
@@ -168,7 +167,7 @@ def learner_records(spec: dict, task, knowledge):
 
 def noise_rows(spec: dict, task, agent, start: float) -> list[dict]:
     """Evaluation rows of the trained policy at every noise level of the setting."""
-    from suites.evaluation import make_vector_cartpole, noisy_returns
+    from suites.execution.evaluation import make_vector_cartpole, noisy_returns
 
     setting = spec["setting"]
     envs = make_vector_cartpole(setting["noise_rollouts"], setting["physics"], task.max_episode_steps)
@@ -188,7 +187,7 @@ def noise_rows(spec: dict, task, agent, start: float) -> list[dict]:
 
 def worker_info() -> dict:
     """Where this trial ran: on a cluster the nodes may differ in CPU and threads."""
-    from suites.provenance import compute_info, cpu_model
+    from suites.execution.provenance import compute_info, cpu_model
 
     return {"node": platform.node(), "pid": os.getpid(), "cpu_model": cpu_model(), **compute_info()}
 
@@ -200,7 +199,7 @@ def run_trial(spec: dict) -> dict:
     run_dir = Path(spec["run_dir"])
     info = worker_info()
     if spec.get("calibrate"):
-        from suites.calibration import calibrate
+        from suites.execution.calibration import calibrate
 
         info["calibration_before"] = calibrate()
     start = time.perf_counter()
@@ -221,14 +220,14 @@ def run_trial(spec: dict) -> dict:
         frame.insert(0, "suite", spec["suite"])
         if spec.get("calibrate"):
             info["calibration_after"] = calibrate()
-        results.write_trial(run_dir, spec["trial_id"], frame, info)
+        runs.write_trial(run_dir, spec["trial_id"], frame, info)
     except Exception:
-        results.write_trial_error(run_dir, spec["trial_id"], traceback.format_exc())
+        runs.write_trial_error(run_dir, spec["trial_id"], traceback.format_exc())
         raise
     own = frame[frame["setting"] == spec["setting"]["name"]]
     return {
         "episodes": len(own),
         "env_steps": int(own["env_steps"].iloc[-1]),
-        "final_return": float(own.tail(50)["true_return"].mean()),
+        "final_return": float(own.tail(FINAL_EPISODES)["true_return"].mean()),
         "wall_time": time.perf_counter() - start,
     }

@@ -2,7 +2,7 @@
 
 ``python -m suites leaderboard RUN_DIR [RUN_DIR ...] [--out DIR]`` writes ``leaderboard.md``,
 ``leaderboard.csv`` and ``leaderboard.html``. Per (setting, method): mean and IQM of the per-seed
-final return (last 50 episodes; fixed policies: their mean evaluation return), a 95% bootstrap CI of
+final return (the protocol's final window; fixed policies: their mean evaluation return), a 95% bootstrap CI of
 the mean, the rank distribution over bootstrap resamples of the seeds (mean rank and
 P(rank 1)), the compute it took (env steps, wall time, machine) and the demonstrations it used.
 Several run folders are pooled; a (setting, method, seed) present twice is an error.
@@ -15,11 +15,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from suites import stats
-from suites.html import markdown_to_html
-from suites.registry import TRAINING_LEARNERS, load_methods, load_tasks
-from suites.report import noise_names, per_seed_evals, per_seed_metrics
-from suites.results import RunDirError, read_manifest, read_records
+from suites.analysis import stats
+from suites.analysis.html import markdown_to_html
+from suites.analysis.metrics import per_seed_evals, per_seed_metrics
+from suites.analysis.tables import markdown_table
+from suites.definition.protocol import FINAL_EPISODES
+from suites.definition.registry import TRAINING_LEARNERS, load_methods, load_tasks, noise_names
+from suites.store.runs import RunDirError, read_manifest, read_records
 
 N_BOOT = 2000
 SEED = 0
@@ -106,21 +108,18 @@ def leaderboard(per_seed: pd.DataFrame, costs: dict) -> pd.DataFrame:
 
 def to_markdown(table: pd.DataFrame) -> str:
     lines = ["# Leaderboard", "",
-             "Per setting, methods ranked by mean final return (last 50 episodes; fixed policies: mean "
+             f"Per setting, methods ranked by mean final return (last {FINAL_EPISODES} episodes; fixed policies: mean "
              "evaluation return) over seeds, with a 95% bootstrap CI, the IQM, and the rank's uncertainty "
              f"over {N_BOOT} bootstrap resamples of the seeds.", ""]
     for setting, g in table.groupby("setting", sort=True):
+        rows = [[r["rank"], f"{r['label']}{' (fixed)' if r['kind'] == 'fixed policy' else ''}", f"{r['final_mean']:.1f}",
+                 f"[{r['ci_low']:.1f}, {r['ci_high']:.1f}]", f"{r['final_iqm']:.1f}", f"{r['mean_rank']:.2f}",
+                 f"{r['p_rank1']:.2f}", r["seeds"], f"{r.get('env_steps', 0):,}",
+                 f"{r.get('wall_time_s', float('nan')):.0f}", r.get("machine", ""), r.get("demonstrations", 0)]
+                for _, r in g.iterrows()]
         lines += [f"## {setting}", "",
-                  "| rank | method | final (mean) | 95% CI | IQM | mean rank | P(rank 1) | seeds | env steps | "
-                  "wall time (s) | machine | demonstrations |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for _, r in g.iterrows():
-            lines.append(
-                f"| {r['rank']} | {r['label']}{' (fixed)' if r['kind'] == 'fixed policy' else ''} | "
-                f"{r['final_mean']:.1f} | [{r['ci_low']:.1f}, {r['ci_high']:.1f}] | {r['final_iqm']:.1f} | "
-                f"{r['mean_rank']:.2f} | {r['p_rank1']:.2f} | {r['seeds']} | {r.get('env_steps', 0):,} | "
-                f"{r.get('wall_time_s', float('nan')):.0f} | {r.get('machine', '')} | {r.get('demonstrations', 0)} |")
-        lines.append("")
+                  markdown_table(["rank", "method", "final (mean)", "95% CI", "IQM", "mean rank", "P(rank 1)", "seeds",
+                                  "env steps", "wall time (s)", "machine", "demonstrations"], rows), ""]
     return "\n".join(lines)
 
 

@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from rlbnk.abstraction import Abstraction, NIWTable, niw_search
+from rlbnk.abstraction import Abstraction, niw_search
 from rlbnk.knowledge import KnowledgeModule
-from suites import demos as demo_files
+from suites.definition.registry import Method, Task
 from suites.envs import make_env
+from suites.execution.demos import collect
 from suites.experts import load_expert
-from suites.registry import Method, Task
-from suites.results import atomic_write_bytes
+from suites.store import demos as demo_files
+from suites.store.knowledge import load_knowledge, save_knowledge
 
 DEMO_SEED = 0  # one demonstration set per setting, shared by all seeds (as in the paper)
 
@@ -43,8 +44,7 @@ def build_demos(task: Task, physics: dict, out_dir: Path, n_pairs: int | None = 
         demo_files.load(path, expect=expect)  # a damaged cached file is an error, not a silent reuse
         return path
     policy, expert_meta = load_expert(task.name, task.expert)
-    demos = demo_files.collect(policy, make_env(task, physics), n_pairs, DEMO_SEED,
-                               {**expect, "expert_info": expert_meta})
+    demos = collect(policy, make_env(task, physics), n_pairs, DEMO_SEED, {**expect, "expert_info": expert_meta})
     demo_files.save(demos, path)
     log(f"demonstrations: {n_pairs} pairs from the {task.expert} expert in {physics} "
         f"(expert return {demos.meta['expert_return_mean']}) -> {path.name}")
@@ -76,8 +76,7 @@ def build_knowledge(task: Task, method: Method, demos_path: Path, out_dir: Path,
         "max_p_seen": sorted(np.round(module.table[seen].max(axis=1), 3).tolist(), reverse=True),
         "demos_sha256": demos.meta["sha256"],
     }
-    data = {"niw": table.to_dict(), "module": module.to_dict(), "summary": summary}
-    atomic_write_bytes(path, json.dumps(data, indent=1, sort_keys=True).encode())
+    save_knowledge(path, module, table, summary)
     log(f"knowledge module ({method.estimator}, {method.thresholds} thresholds {summary['thresholds']}): "
         f"{summary['combinations_seen']}/{summary['combinations_total']} concept combinations seen, "
         f"max p > {method.threshold} on {summary['coverage_on_demos']:.0%} of demonstration states")
@@ -91,18 +90,3 @@ def _abstraction(task: Task, thresholds: list[float]) -> Abstraction:
 
 def _features(task: Task, obs: np.ndarray) -> np.ndarray:
     return _abstraction(task, [0.0] * len(task.features)).features(obs)
-
-
-class ArtifactError(Exception):
-    """A shared artifact (knowledge module, ...) that is missing or cannot be read."""
-
-
-def load_knowledge(path: str | Path) -> tuple[KnowledgeModule, NIWTable, dict]:
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-        return KnowledgeModule.from_dict(data["module"]), NIWTable.from_dict(data["niw"]), data["summary"]
-    except FileNotFoundError:
-        raise ArtifactError(f"{path}: file not found") from None
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise ArtifactError(f"{path}: not a readable knowledge module ({type(exc).__name__}: {exc})") from None

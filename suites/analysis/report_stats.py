@@ -16,7 +16,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from suites import stats
+from suites.analysis import stats
+from suites.analysis.tables import markdown_table
 
 METRICS = (("jump_start", "jump-start"), ("final", "final"), ("auc", "AUC (mean return)"))
 THRESHOLD = ("episodes_to_solved", "episodes to solved")
@@ -28,8 +29,8 @@ def _fmt(x: float, digits: int = 1) -> str:
 
 
 def metric_table(per_seed: pd.DataFrame, labels: dict[str, str]) -> str:
-    head = "| method | " + " | ".join(f"{name}: mean [95% CI], IQM" for _, name in METRICS) + f" | {THRESHOLD[1]} |"
-    lines = [head, "|---|" + "---|" * (len(METRICS) + 1)]
+    header = ["method", *(f"{name}: mean [95% CI], IQM" for _, name in METRICS), THRESHOLD[1]]
+    rows = []
     for method, g in per_seed.groupby("method", sort=False):
         cells = []
         for col, _ in METRICS:
@@ -38,8 +39,8 @@ def metric_table(per_seed: pd.DataFrame, labels: dict[str, str]) -> str:
             cells.append(f"{_fmt(v.mean())} [{_fmt(low)}, {_fmt(high)}], {_fmt(float(stats.iqm(v)))}")
         summary = stats.episodes_to_threshold_summary(g[THRESHOLD[0]].to_numpy(float))
         cells.append(f"reached {summary.n_reached}/{len(g)}, median {_fmt(summary.median_reached, 0)}")
-        lines.append(f"| {labels.get(method, method)} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        rows.append([labels.get(method, method), *cells])
+    return markdown_table(header, rows)
 
 
 def pairwise_table(per_seed: pd.DataFrame, labels: dict[str, str], reference: str = "ppo") -> str:
@@ -62,9 +63,10 @@ def pairwise_table(per_seed: pd.DataFrame, labels: dict[str, str], reference: st
         return ""
     pvals = np.array([r[3] for r in rows], dtype=float)
     _, adjusted = stats.holm(pvals)
-    lines = [f"| method vs {labels.get(reference, reference)} | metric | difference | p (Welch / censored MW) | "
-             "p (Holm) | P(improvement) | Hedges' g |", "|---|---|---|---|---|---|---|"]
+    header = [f"method vs {labels.get(reference, reference)}", "metric", "difference", "p (Welch / censored MW)",
+              "p (Holm)", "P(improvement)", "Hedges' g"]
+    body = []
     for (method, name, diff, p, poi, g), p_holm in zip(rows, adjusted):
-        lines.append(f"| {labels.get(method, method)} | {name} | {_fmt(diff)} | {_fmt(p, 3)} | {_fmt(p_holm, 3)} | "
-                     f"{_fmt(poi, 2)} | {_fmt(g, 2)} |")
-    return "\n".join(lines)
+        body.append([labels.get(method, method), name, _fmt(diff), _fmt(p, 3), _fmt(p_holm, 3), _fmt(poi, 2),
+                     _fmt(g, 2)])
+    return markdown_table(header, body)

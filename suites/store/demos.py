@@ -1,4 +1,4 @@
-"""Demonstrations: collection from an expert into a versioned file, and loading it back safely.
+"""Demonstration files: the format, saving atomically and loading back safely.
 
 A demonstration file is an ``.npz`` holding transitions (so replay-based learners such as DQfD can
 use them too, not just (s, a) pairs) and a JSON ``meta`` record: format version, task, physics,
@@ -14,12 +14,10 @@ import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
-import gymnasium as gym
 import numpy as np
 
-from suites.results import atomic_write_bytes
+from suites.store.runs import atomic_write_bytes
 
 FORMAT_VERSION = 1
 ARRAYS = ("obs", "actions", "rewards", "next_obs", "terminated", "truncated")
@@ -57,47 +55,6 @@ def content_hash(arrays: dict[str, np.ndarray]) -> str:
         digest.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
         digest.update(a.tobytes())
     return digest.hexdigest()
-
-
-def collect(policy: Callable[[np.ndarray], int], env: gym.Env, n_pairs: int, seed: int, meta: dict) -> Demonstrations:
-    """Run ``policy`` from ``env.reset(seed=seed)`` until ``n_pairs`` state-action pairs are collected."""
-    if n_pairs <= 0:
-        raise ValueError(f"n_pairs must be positive, got {n_pairs}")
-    cols: dict[str, list] = {name: [] for name in ARRAYS}
-    returns, ret = [], 0.0
-    obs, _ = env.reset(seed=seed)
-    while len(cols["actions"]) < n_pairs:
-        action = int(policy(obs))
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        for name, value in zip(ARRAYS, (obs, action, reward, next_obs, terminated, truncated)):
-            cols[name].append(value)
-        ret += float(reward)
-        if terminated or truncated:
-            returns.append(ret)
-            ret = 0.0
-            next_obs, _ = env.reset()
-        obs = next_obs
-    if not (cols["terminated"][-1] or cols["truncated"][-1]):
-        cols["truncated"][-1] = True  # the collection cut the last episode short
-    demos = Demonstrations(
-        obs=np.asarray(cols["obs"], dtype=np.float32),
-        actions=np.asarray(cols["actions"], dtype=np.int64),
-        rewards=np.asarray(cols["rewards"], dtype=np.float32),
-        next_obs=np.asarray(cols["next_obs"], dtype=np.float32),
-        terminated=np.asarray(cols["terminated"], dtype=bool),
-        truncated=np.asarray(cols["truncated"], dtype=bool),
-        meta={},
-    )
-    demos.meta = {
-        **meta,
-        "format_version": FORMAT_VERSION,
-        "seed": seed,
-        "n_pairs": n_pairs,
-        "episodes_completed": len(returns),
-        "expert_return_mean": float(np.mean(returns)) if returns else None,
-        "sha256": demos.sha256,
-    }
-    return demos
 
 
 def save(demos: Demonstrations, path: str | Path) -> None:

@@ -21,7 +21,9 @@ def _inline(text: str) -> str:
 
 
 def _row(line: str, cell: str) -> str:
-    cells = [c.strip() for c in line.strip().strip("|").split("|")]
+    # split on the pipes between cells, not on a cell's own escaped "\|" (suites.analysis.tables)
+    inner = line.strip()[1:-1] if line.strip().endswith("|") else line.strip()[1:]
+    cells = [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", inner)]
     return "<tr>" + "".join(f"<{cell}>{_inline(c)}</{cell}>" for c in cells) + "</tr>"
 
 

@@ -1,73 +1,29 @@
-"""The report of a run folder, from stored records alone: figures, tables, knowledge modules.
+"""The report of a run folder, from stored records alone: figures, tables, knowledge modules, claims.
 
-``python -m suites report RUN_DIR`` writes ``RUN_DIR/report/``: ``report.md``, one PNG per setting
-(return vs episode, mean line and std band over seeds, flat lines for fixed policies) and
-``metrics.csv`` (per method and seed: jump-start, final performance, episodes to the task's solved
-return). Nothing here trains or depends on wall-clock time, so the same records give the same report.
+``python -m suites report RUN_DIR`` writes ``RUN_DIR/report/``: ``report.md`` and ``report.html``,
+one figure per suite of origin (:mod:`suites.analysis.figures`), ``metrics.csv`` (per method and
+seed: jump-start, final performance, episodes to the task's solved return), ``claims.csv`` and,
+for a run with the README's settings, ``headline.md``. Nothing here trains or depends on
+wall-clock time, so the same records give the same report.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from suites import metrics  # noqa: E402
-from suites.artifacts import load_knowledge  # noqa: E402
-from suites.claims import evaluate_claims, load_claims, verdict_markdown  # noqa: E402
-from suites.html import markdown_to_html  # noqa: E402
-from suites.report_stats import metric_table, pairwise_table  # noqa: E402
-from suites.registry import load_methods, load_tasks, noise_setting_name  # noqa: E402
-from suites.results import manifest_sha256, read_manifest, read_records  # noqa: E402
-
-SMOOTH = 10  # episodes in the moving average drawn in the figures
-JUMP_START_EPISODES, FINAL_EPISODES, SOLVED_WINDOW, SOLVED_WITHIN = 20, 50, 20, 200
-PALETTE = ["#0173b2", "#de8f05", "#029e73", "#d55e00", "#cc78bc", "#ca9161", "#949494", "#56b4e9"]  # colorblind
-
-
-def _label(methods: dict, name: str) -> str:
-    return methods[name].label if name in methods else name
-
-
-def per_seed_metrics(train: pd.DataFrame, solved: float) -> pd.DataFrame:
-    """One row per (method, seed) of learning curves: jump-start, final, AUC, episodes to solved."""
-    rows = []
-    for (method, seed), run in train.groupby(["method", "seed"], sort=True):
-        returns = run.sort_values("episode")["true_return"].to_numpy()
-        wall = float(run["wall_time"].max())
-        rows.append({
-            "method": method,
-            "seed": int(seed),
-            "episodes": len(returns),
-            "jump_start": metrics.jump_start(returns, JUMP_START_EPISODES),
-            "final": metrics.final_performance(returns, FINAL_EPISODES),
-            "auc": float(returns.mean()),
-            "episodes_to_solved": metrics.episodes_to_threshold(returns, solved, SOLVED_WINDOW),
-            "knowledge_share": float(np.average(run["knowledge_share"], weights=run["length"])),
-            "env_steps": int(run["env_steps"].max()),
-            "steps_per_s": float(run["env_steps"].max() / wall) if wall > 0 else float("nan"),
-        })
-    return pd.DataFrame(rows)
-
-
-def per_seed_evals(evals: pd.DataFrame) -> pd.DataFrame:
-    """One row per (setting, method, seed) of fixed-policy or noise evaluations: their mean return.
-
-    A flat line has no learning curve, so its jump-start, final and AUC are all that mean, which lets
-    claims compare learners with fixed policies (e.g. Imitation) on the same metric.
-    """
-    if evals.empty:
-        return pd.DataFrame(columns=["setting", "method", "seed", "eval_return"])
-    g = evals.groupby(["setting", "method", "seed"], sort=True)["true_return"].mean().rename("eval_return")
-    out = g.reset_index()
-    for col in ("jump_start", "final", "auc"):
-        out[col] = out["eval_return"]
-    return out
+from suites.analysis.claims import VERDICTS, evaluate_claims, verdict_markdown
+from suites.analysis.figures import SMOOTH, group_figure, label, method_colors
+from suites.analysis.html import markdown_to_html
+from suites.analysis.metrics import per_seed_evals, per_seed_metrics
+from suites.analysis.report_stats import metric_table, pairwise_table
+from suites.analysis.tables import frame_table, markdown_table
+from suites.definition.claims import load_claims
+from suites.definition.protocol import FINAL_EPISODES, JUMP_START_EPISODES, SOLVED_WINDOW, SOLVED_WITHIN
+from suites.definition.registry import load_methods, load_tasks, noise_names, noise_setting_name
+from suites.store.knowledge import load_knowledge
+from suites.store.runs import manifest_sha256, read_manifest, read_records
 
 
 def _mean_std(values: pd.Series, digits: int = 1) -> str:
@@ -78,25 +34,24 @@ def _mean_std(values: pd.Series, digits: int = 1) -> str:
 
 
 def summary_table(per_seed: pd.DataFrame, evals: pd.DataFrame, methods: dict, solved: float) -> str:
-    lines = [f"| method | episodes | jump-start (first {JUMP_START_EPISODES}) | final (last {FINAL_EPISODES}) | "
-             f"episodes to {solved:g} ({SOLVED_WINDOW}-ep. mean) | knowledge share | env steps/s |",
-             "|---|---|---|---|---|---|---|"]
+    header = ["method", "episodes", f"jump-start (first {JUMP_START_EPISODES})", f"final (last {FINAL_EPISODES})",
+              f"episodes to {solved:g} ({SOLVED_WINDOW}-ep. mean)", "knowledge share", "env steps/s"]
+    rows = []
     for method, g in per_seed.groupby("method", sort=False):
         reached = g["episodes_to_solved"].notna().sum()
-        to_solved = f"{_mean_std(g['episodes_to_solved'], 0)} (reached {reached}/{len(g)})"
-        lines.append(f"| {_label(methods, method)} | {int(g['episodes'].max())} | {_mean_std(g['jump_start'])} | "
-                     f"{_mean_std(g['final'])} | {to_solved} | {g['knowledge_share'].mean():.1%} | "
-                     f"{g['steps_per_s'].mean():,.0f} |")
+        rows.append([label(methods, method), int(g["episodes"].max()), _mean_std(g["jump_start"]),
+                     _mean_std(g["final"]), f"{_mean_std(g['episodes_to_solved'], 0)} (reached {reached}/{len(g)})",
+                     f"{g['knowledge_share'].mean():.1%}", f"{g['steps_per_s'].mean():,.0f}"])
     for method, g in evals.groupby("method", sort=False):
         per_seed_mean = g.groupby("seed")["true_return"].mean()
-        lines.append(f"| {_label(methods, method)} (fixed policy) | {len(g)} evaluated | "
-                     f"{_mean_std(per_seed_mean)} | {_mean_std(per_seed_mean)} | - | "
-                     f"{g['knowledge_share'].mean():.0%} | - |")
-    return "\n".join(lines)
+        rows.append([f"{label(methods, method)} (fixed policy)", f"{len(g)} evaluated", _mean_std(per_seed_mean),
+                     _mean_std(per_seed_mean), "-", f"{g['knowledge_share'].mean():.0%}", "-"])
+    return markdown_table(header, rows)
 
 
 def claims_checks(per_seed: pd.DataFrame) -> list[str]:
-    """The checks issue 2 asks for, computed per seed (they say what the data says, pass or not)."""
+    """Plain-language checks of the jump-start and the 200-episode claims, per seed (they say what the
+    data says, pass or not)."""
     out = []
     wide = per_seed.pivot(index="seed", columns="method", values="jump_start")
     if {"ppo", "rlbnk_switch"} <= set(wide.columns):
@@ -112,109 +67,29 @@ def claims_checks(per_seed: pd.DataFrame) -> list[str]:
     return out
 
 
-FIXED_STYLES = [("#000000", "--"), ("#7b3294", "-."), ("#666666", ":")]  # expert, imitation, knowledge...
+def niw_markdown(table, digits: int = 3) -> str:
+    """Two lines per feature (delta, NIW) with the argmax in bold, like the paper's Tables 2-4."""
+    width = max(len(row.deltas) for row in table.rows)
+    rows = []
+    for row in table.rows:
+        scores = [f"{s:.{digits}f}" for s in row.scores]
+        scores[row.best_index] = f"**{scores[row.best_index]}**"
+        rows += [[row.label, "delta", *(f"{d:g}" for d in row.deltas)], ["", "NIW", *scores]]
+    return markdown_table(["Feature", "", *(str(i + 1) for i in range(width))], rows)
 
 
-def method_colors(names, methods: dict) -> dict[str, str]:
-    """One colour per method, the same in every panel of a run's figures; learners take the
-    colour-blind palette in order, fixed policies dark colours (drawn with their own dash styles)."""
-    learners = [n for n in names if n not in methods or methods[n].trains]
-    fixed = [n for n in names if n not in learners]
-    colors = {n: PALETTE[i % len(PALETTE)] for i, n in enumerate(learners)}
-    colors.update({n: FIXED_STYLES[i % len(FIXED_STYLES)][0] for i, n in enumerate(fixed)})
-    return colors
-
-
-def _dash(color: str) -> str:
-    return next((style for c, style in FIXED_STYLES if c == color), "--")
-
-
-def draw_learning_curves(ax, train: pd.DataFrame, evals: pd.DataFrame, methods: dict, colors: dict,
-                         title: str) -> None:
-    """Mean over seeds of each method's moving-average return, with a +-1 std band; flat lines for fixed policies."""
-    for method, g in train.groupby("method", sort=False):
-        curves = [metrics.moving_average(run.sort_values("episode")["true_return"].to_numpy(), SMOOTH)
-                  for _, run in g.groupby("seed")]
-        length = min(len(c) for c in curves)  # align on the episodes every seed has
-        stack = np.stack([c[:length] for c in curves])
-        mean, std = stack.mean(axis=0), stack.std(axis=0)
-        x = np.arange(1, length + 1)
-        ax.plot(x, mean, color=colors[method], lw=1.5, zorder=3,  # above the flat lines
-                label=f"{_label(methods, method)} (n={len(curves)})")
-        ax.fill_between(x, mean - std, mean + std, color=colors[method], alpha=0.18, lw=0)
-    for method, g in evals.groupby("method", sort=False):
-        ax.axhline(g["true_return"].mean(), color=colors[method], ls=_dash(colors[method]), lw=1.3,
-                   label=f"{_label(methods, method)} (mean of {len(g)} episodes)")
-    ax.set_xlabel("Episode")
-    ax.set_ylabel(f"Return ({SMOOTH}-episode moving average)")
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
-
-
-def noise_names(setting: dict) -> list[str]:
-    """The evaluation-row settings of a (manifest) setting's noise levels, in Phi order."""
-    return [noise_setting_name(setting["name"], phi) for phi in setting.get("noise", [])]
-
-
-def draw_noise(ax, evals: pd.DataFrame, setting: dict, methods: dict, colors: dict) -> None:
-    """Figure 10: return vs Phi, mean +- std over all rollouts (of every seed) per method."""
-    phis = setting["noise"]
-    names = noise_names(setting)
-    sub = evals[evals["setting"].isin(names)]
-    groups = list(sub.groupby("method", sort=False))
-    step = 0.15 * (min(np.diff(phis)) if len(phis) > 1 else 0.1) / max(len(groups), 1)
-    for i, (method, g) in enumerate(groups):
-        stats = g.groupby("setting")["true_return"].agg(["mean", "std"]).reindex(names)
-        dodge = (i - (len(groups) - 1) / 2) * step  # side by side, so overlapping bars stay readable
-        ax.errorbar(np.asarray(phis) + dodge, stats["mean"], yerr=stats["std"], color=colors[method], marker="o", capsize=3, lw=1.5,
-                    label=f"{_label(methods, method)} ({g['seed'].nunique()} seeds x "
-                          f"{len(g) // max(g['seed'].nunique() * len(phis), 1)} rollouts)")
-    ax.set_xlabel("Disturbance strength Phi (max |zeta_i|)")
-    ax.set_ylabel("Return per rollout (mean ± std)")
-    ax.set_title(f"{setting['name']}: {setting.get('figure') or 'noise'} analogue", fontsize=10)
-    ax.grid(alpha=0.3)
-
-
-def save_figure(fig, out: Path, stem: str) -> None:
-    """PNG and PDF, without timestamps, so the same records give the same files."""
-    fig.savefig(out / f"{stem}.png", metadata={"Software": None})
-    fig.savefig(out / f"{stem}.pdf", metadata={"Creator": None, "Producer": None, "CreationDate": None})
-    plt.close(fig)
-
-
-def group_figure(group: str, settings: list[dict], records: pd.DataFrame, methods: dict, colors: dict,
-                 out: Path) -> str:
-    """One figure per suite of origin, one panel per setting (Figure 7, 8 or 9), or Figure 10."""
-    noise = [s for s in settings if s.get("noise")]
-    panels = [("noise", s) for s in noise] + [("curves", s) for s in settings if not s.get("noise")]
-    fig, axes = plt.subplots(1, len(panels), figsize=(max(5.4 * len(panels), 8.0), 5.0), dpi=110, squeeze=False)
-    for ax, (kind, setting) in zip(axes[0], panels):
-        sub = records[records["setting"].isin(noise_names(setting) if kind == "noise" else [setting["name"]])]
-        if kind == "noise":
-            draw_noise(ax, sub[sub["phase"] == "eval"], setting, methods, colors)
-        else:
-            title = f"{setting['name']}: {setting.get('figure') or 'learning curves'}"
-            draw_learning_curves(ax, sub[sub["phase"] == "train"], sub[sub["phase"] == "eval"], methods, colors,
-                                 title)
-    handles: dict[str, object] = {}
-    for ax in axes[0]:
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(lab.rsplit(" (", 1)[0] if len(panels) > 1 else lab, h)  # drop per-panel counts
-    rows = -(-len(handles) // 3)
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(3, len(handles)),
-               fontsize=8, frameon=False)
-    fig.suptitle(f"{group}: mean ± std over seeds" if not noise else f"{group}: mean ± std over rollouts",
-                 fontsize=10)
-    fig.tight_layout(rect=(0, 0.045 * rows + 0.02, 1, 0.97))
-    stem = f"fig_{group}"
-    save_figure(fig, out, stem)
-    return f"{stem}.png"
+def knowledge_markdown(module, digits: int = 3) -> str:
+    """What a knowledge module knows: concepts -> action confidence, with the demonstration count."""
+    rows = module.explain()
+    if not rows:
+        return "(no demonstrations)"
+    return markdown_table(list(rows[0]), [[f"{v:.{digits}f}" if isinstance(v, float) else v for v in row.values()]
+                                          for row in rows])
 
 
 def niw_lines(table, shown: set[str]) -> list[str]:
-    """The NIW table (the paper's Tables 2-4 shape), once per setting: modules fitted on the same
-    demonstrations share it."""
-    text = table.to_markdown()
+    """The NIW table, once per setting: modules fitted on the same demonstrations share it."""
+    text = niw_markdown(table)
     if text in shown:
         return ["NIW per threshold: the same table as above (same demonstrations).", ""]
     shown.add(text)
@@ -237,7 +112,7 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
             continue
         module, niw_table, summary = load_knowledge(path)
         lines += [
-            f"#### Knowledge module `{name}` (used by {', '.join(_label(methods, m) for m in users)})",
+            f"#### Knowledge module `{name}` (used by {', '.join(label(methods, m) for m in users)})",
             "",
             f"Estimator {summary['estimator'].upper()}, thresholds from {summary['thresholds_source'].upper()}: "
             + ", ".join(f"{k} = {summary['thresholds'][k]:g}" for k in module.abstraction.names)
@@ -248,13 +123,10 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
             *niw_lines(niw_table, shown),
             "What the module knows (concepts -> action confidence, demonstration states seen):",
             "",
-            module.explain_markdown(),
+            knowledge_markdown(module),
             "",
         ]
     return lines
-
-
-VERDICTS = ("reproduced", "not reproduced", "inconclusive")
 
 
 def claim_verdicts(per_seed: pd.DataFrame, claims: list | None = None) -> pd.DataFrame:
@@ -283,18 +155,19 @@ def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, m
     if not rows:
         return None
     cols = [m for m in HEADLINE_METHODS if m in set(table["method"])]
-    lines = ["| setting | " + " | ".join(_label(methods, m) for m in cols) + " |", "|---|" + "---|" * len(cols)]
-    for setting, metric, label in rows:
+    body = []
+    for setting, metric, row_label in rows:
         sub = table[table["setting"] == setting]
         episodes = sub.loc[sub["method"] == "ppo", "episodes"].max() if "episodes" in sub else float("nan")
-        label += f" ({int(episodes)} ep.)" if metric == "final" and episodes == episodes else ""
+        row_label += f" ({int(episodes)} ep.)" if metric == "final" and episodes == episodes else ""
         cells = []
         for m in cols:
             own = sub.loc[sub["method"] == m]
             cells.append(_mean_std(own[metric]) + (f" ({int(own['episodes'].max())} ep.)" if metric == "final"
                                                    and len(own) and own["episodes"].max() != episodes else ""))
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        body.append([row_label, *cells])
     env = manifest.get("environment") or {}
+    lines = [markdown_table(["setting", *(label(methods, m) for m in cols)], body)]
     lines += ["", f"Mean ± std over seeds {manifest.get('seeds')}; jump-start = first {JUMP_START_EPISODES} episodes, "
               f"final = last {FINAL_EPISODES}. Run: suite `{manifest['suite']['name']}`, commit "
               f"`{(manifest.get('git') or {}).get('commit')}`, manifest sha256 `{manifest_hash[:16]}`, lock sha256 "
@@ -305,15 +178,14 @@ def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, m
 
 
 def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
-    phis = setting["noise"]
-    lines = ["| method | " + " | ".join(f"Phi = {p:.2f}" for p in phis) + " |", "|---|" + "---|" * len(phis)]
+    rows = []
     for method, g in evals.groupby("method", sort=False):
         cells = []
-        for phi in phis:
+        for phi in setting["noise"]:
             r = g[g["setting"] == noise_setting_name(setting["name"], phi)]["true_return"]
             cells.append(f"{r.mean():.1f} ± {r.std(ddof=0):.1f}" if len(r) else "-")
-        lines.append(f"| {_label(methods, method)} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        rows.append([label(methods, method), *cells])
+    return markdown_table(["method", *(f"Phi = {p:.2f}" for p in setting["noise"])], rows)
 
 
 def make_report(run_dir: Path, log=print) -> Path:
@@ -367,7 +239,7 @@ def make_report(run_dir: Path, log=print) -> Path:
                           "policy and Phi; mean ± std over all rollouts of all seeds):", "",
                           noise_table(noisy, setting, methods), ""]
             if len(per_seed) and per_seed["seed"].nunique() > 1:
-                labels = {m: _label(methods, m) for m in per_seed["method"].unique()}
+                labels = {m: label(methods, m) for m in per_seed["method"].unique()}
                 lines += ["Statistics over seeds (bootstrap CIs with a fixed random state):", "",
                           metric_table(per_seed, labels), ""]
                 pairs = pairwise_table(per_seed, labels)
@@ -379,7 +251,7 @@ def make_report(run_dir: Path, log=print) -> Path:
                 lines += ["Checks:", ""] + [f"- {c}" for c in checks] + [""]
             if not per_seed.empty:
                 wide = per_seed.pivot(index="seed", columns="method", values="jump_start")
-                lines += ["Jump-start per seed:", "", markdown_table(wide), ""]
+                lines += ["Jump-start per seed:", "", frame_table(wide), ""]
             lines += knowledge_section(run_dir, manifest, name, methods)
     table = pd.concat(all_metrics, ignore_index=True) if all_metrics else pd.DataFrame()
     table.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
@@ -394,7 +266,7 @@ def make_report(run_dir: Path, log=print) -> Path:
                     "Welch t-test (or a censoring-aware Mann-Whitney test for episodes-to-solved), Holm-corrected "
                     "within each figure, 95% bootstrap CI of the difference (fixed seed). "
                     f"{len(ran)} of {len(verdicts)} claims are covered by this run; "
-                    + ", ".join(f"{(ran['verdict'] == v).sum()} {v}" for v in VERDICTS) + ".", "",
+                    + ", ".join(f"{(ran['verdict'] == v).sum()} {v}" for v in VERDICTS if v != "not run") + ".", "",
                     verdict_markdown(ran) if len(ran) else "(no claim is covered by this run)", ""]
     at = lines.index("## " + next(iter(groups))) if groups else len(lines)
     lines[at:at] = claims_lines
@@ -417,13 +289,3 @@ def describe_setting(setting: dict) -> str:
                      + (" (partial window flushed at episode end)" if setting.get("sparse_flush") else
                         " (partial window at episode end dropped)") + "; curves show the true return")
     return "; ".join(parts) + "."
-
-
-def markdown_table(frame: pd.DataFrame, digits: int = 1) -> str:
-    """A DataFrame (index included) as a markdown table, without extra dependencies."""
-    cols = [frame.index.name or ""] + [str(c) for c in frame.columns]
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for idx, row in frame.iterrows():
-        cells = [f"{v:.{digits}f}" if isinstance(v, float) else str(v) for v in row.tolist()]
-        lines.append(f"| {idx} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)

@@ -11,7 +11,7 @@ Conventions
   the same interval, bit for bit.
 - Degenerate inputs (too few seeds, no variance) give a *defined* result, documented per function
   (usually ``nan`` for a p-value that does not exist), never an exception or a runtime warning.
-  The claims layer (:mod:`suites.claims`) turns a ``nan`` p-value into the verdict "inconclusive".
+  The claims layer (:mod:`suites.analysis.claims`) turns a ``nan`` p-value into the verdict "inconclusive".
 - NaN in a sample means "missing" and is dropped, except in the censoring-aware functions
   (:func:`episodes_to_threshold_summary`, :func:`censored_mann_whitney`) where NaN means
   "never reached the threshold" (a censored run).

@@ -1,25 +1,27 @@
 """The Ray Tune runner: a suite -> trials (setting x method x seed) -> a run folder.
 
-The driver plans the trials, builds the shared artifacts once, then lets Ray Tune schedule one
-trial per CPU (one torch thread each) on a local Ray it starts, or on an existing cluster
-(``address``). Each trial writes its own records; the driver gathers them, writes the manifest and
-prints one progress line per finished trial instead of Ray's logs.
+The driver plans the trials (:func:`plan`), builds the shared artifacts once, then lets Ray Tune
+schedule one trial per CPU (one torch thread each) on a local Ray it starts, or on an existing
+cluster (``address``) (:func:`run_under_tune`). Each trial writes its own records; the driver
+gathers them, keeps the manifest (:mod:`suites.execution.manifest`) and prints one progress line
+per finished or retried trial instead of Ray's logs.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
 import re
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from suites import provenance, raysession, results
-from suites.artifacts import build_demos, build_knowledge
-from suites.registry import Method, Setting, Suite, load_hyperparams, load_methods, load_tasks
-from suites.trial import make_spec, run_trial, trial_id
+from suites.definition.registry import Method, Setting, Suite, load_hyperparams, load_methods, load_tasks
+from suites.execution import raysession
+from suites.execution.artifacts import build_demos, build_knowledge
+from suites.execution.manifest import Manifest
+from suites.execution.trial import make_spec, run_trial
+from suites.store import runs
+from suites.store.runs import trial_id
 
 DEFAULT_ROOT = Path("results") / "runs"
 DEFAULT_CACHE = Path("results") / "cache"  # artifacts reused across runs (PPO-finetune's pre-training)
@@ -149,7 +151,7 @@ def prepare_artifacts(the_plan: Plan, run_dir: Path, log=print) -> dict[tuple[st
 class _Progress:
     """Ray Tune callback printing one line per finished trial, with an ETA."""
 
-    def __init__(self, total: int, log, retries: int):
+    def __init__(self, total: int, log, retries: int, on_retry):
         from ray import tune
 
         class Callback(tune.Callback):
@@ -166,17 +168,18 @@ class _Progress:
                 self.heartbeat()
 
         self.callback = Callback()
-        self.total, self.log, self.max_retries = total, log, retries
+        self.total, self.log, self.max_retries, self.on_retry = total, log, retries, on_retry
         self.done = self.failed = 0
-        self.retries: list[dict] = []  # for the manifest: which trial, which attempt, why
+        self.retries: list[dict] = []  # which trial, which attempt, why
         self.start = self.last_line = time.time()
 
     def retried(self, trial) -> None:
         spec = trial.config["spec"]
         attempt = sum(r["trial"] == spec["trial_id"] for r in self.retries) + 1
         cause = failure_cause(trial.error_file)
-        self.retries.append({"trial": spec["trial_id"], "retry": attempt, "cause": cause,
-                             "at": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        entry = {"trial": spec["trial_id"], "retry": attempt, "cause": cause, "at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        self.retries.append(entry)
+        self.on_retry(entry)
         self.log(f"      trial {spec['trial_id']}: {cause}, retry {attempt}/{self.max_retries}")
         self.last_line = time.time()
 
@@ -232,7 +235,7 @@ def _trainable(config: dict) -> None:
 
 
 def start_ray(num_cpus: int | None, address: str | None) -> dict:
-    """Ray for this run (see :mod:`suites.raysession`); on a cluster this checkout's packages are
+    """Ray for this run (see :mod:`suites.execution.raysession`); on a cluster this checkout's packages are
     shipped to the workers as ``py_modules``, so the nodes need only the dependencies."""
     runtime_env = None
     if address:
@@ -245,6 +248,38 @@ def start_ray(num_cpus: int | None, address: str | None) -> dict:
     return raysession.start(num_cpus, address, runtime_env)
 
 
+def trial_specs(the_plan: Plan, run_dir: Path, cache: Path, calibrate: bool, log=print) -> list[dict]:
+    """The shared artifacts, then one spec per planned trial."""
+    artifacts = prepare_artifacts(the_plan, run_dir, log=log)
+    return [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.params,
+                      *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts,
+                      cache_dir=cache, calibrate=calibrate)
+            for t in the_plan.trials]
+
+
+def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, log=print,
+                   on_retry=lambda entry: None) -> None:
+    """Schedule the specs on the Ray of this process, one CPU each; ``on_retry`` gets each retry
+    (trial, retry number, cause) as it happens."""
+    import ray
+    from ray import tune
+
+    progress = _Progress(len(todo), log, retries, on_retry)
+    log(f"running {len(todo)} trials on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
+    tuner = tune.Tuner(
+        tune.with_resources(_trainable, {"cpu": 1}),
+        param_space={"spec": tune.grid_search(todo)},
+        tune_config=tune.TuneConfig(reuse_actors=True,
+                                    trial_name_creator=lambda t: t.config["spec"]["trial_id"],
+                                    trial_dirname_creator=lambda t: t.config["spec"]["trial_id"]),
+        run_config=tune.RunConfig(storage_path=str(run_dir / "tune"), name=f"attempt{attempt}", verbose=0,
+                                  callbacks=[progress.callback],
+                                  failure_config=tune.FailureConfig(max_failures=retries)),
+    )
+    with raysession.messages_to(run_dir / "ray-messages.log"):
+        tuner.fit()
+
+
 def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address: str | None = None,
             log=print, retries: int = 1, resume: bool = False,
             cache_dir: Path | None = None, calibrate: bool = False) -> tuple[Path, list[str]]:
@@ -252,105 +287,34 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
 
     ``resume``: ``run_dir`` holds an interrupted run of the same plan; finished trials (their
     record files exist) are kept, the others run again. A failing trial is retried ``retries``
-    times before it counts as failed; the other trials go on either way.
+    times before it counts as failed; the other trials go on either way. ``calibrate``: time the
+    calibration workload beside each trial (the gate's speed check).
     """
     if num_cpus is not None and num_cpus < 1:
         raise RunError(f"--num-cpus must be a positive integer, got {num_cpus}")
     if retries < 0:
         raise RunError(f"--retries must be >= 0, got {retries}")
-    start = time.time()
     cache = Path(cache_dir or DEFAULT_CACHE).resolve()
-    if resume:
-        manifest = results.read_manifest(run_dir)
-        if manifest.get("plan") != the_plan.key():
-            raise RunError(f"--resume {run_dir}: that run was made with {manifest.get('plan')}, not {the_plan.key()}")
-    results.check_writable(run_dir, "run folder")  # before Ray starts: a refused run leaves nothing
-    results.check_writable(cache, "cache folder (--cache-dir)")
+    manifest = Manifest.resume(run_dir, the_plan, RunError) if resume else None
+    runs.check_writable(run_dir, "run folder")  # before Ray starts: a refused run leaves nothing
+    runs.check_writable(cache, "cache folder (--cache-dir)")
     log(f"suite {the_plan.suite.name}: {len(the_plan.trials)} trials -> {run_dir}")
-    ray_info = start_ray(num_cpus, address)  # an unreachable cluster fails here, before anything is written
+    ray_session = start_ray(num_cpus, address)  # an unreachable cluster fails here, before anything is written
     import ray
-    from ray import tune
 
     try:
-        if not resume:
-            run_dir.mkdir(parents=True, exist_ok=True)
-            manifest = {
-                "run_format": results.RUN_FORMAT,
-                "plan": the_plan.key(),
-                "suite": the_plan.suite.to_dict(),
-                "smoke": the_plan.smoke,
-                "seeds": list(the_plan.seeds),
-                "command": sys.argv,
-                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                **provenance.environment_info(),
-            }
-        manifest["status"] = "running"
-        manifest.setdefault("ray_sessions", []).append(ray_info)
-        results.write_manifest(run_dir, manifest)
-        artifacts = prepare_artifacts(the_plan, run_dir, log=log)
-        specs = [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.params,
-                           *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts,
-                           cache_dir=cache, calibrate=calibrate)
-                 for t in the_plan.trials]
-        manifest["cache_dir"] = str(cache)
-        manifest["trials"] = {
-            s["trial_id"]: {"method": s["method"], "setting": s["setting"], "seed": s["seed"],
-                            "episodes": s["episodes"], "params": s["params"],
-                            "knowledge": Path(s["knowledge_path"]).name if s["knowledge_path"] else None}
-            for s in specs}
-        manifest["artifacts"] = sorted(p.name for p in (run_dir / "artifacts").iterdir())
-        done_before = results.finished_trials(run_dir)
+        manifest = manifest or Manifest.begin(run_dir, the_plan)
+        manifest.running(ray_session)
+        specs = trial_specs(the_plan, run_dir, cache, calibrate, log)
+        manifest.planned(specs, cache)
+        done_before = runs.finished_trials(run_dir)
         todo = [s for s in specs if s["trial_id"] not in done_before]
         if resume:
-            manifest.setdefault("resumes", []).append({
-                "at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                "kept": sorted(done_before & set(manifest["trials"])),
-                "rerun": [s["trial_id"] for s in todo],
-            })
+            manifest.resumed(done_before, [s["trial_id"] for s in todo])
             log(f"resuming: {len(done_before)} finished trials kept, {len(todo)} to run")
-        results.write_manifest(run_dir, manifest)
-
         if todo:
-            progress = _Progress(len(todo), log, retries)
-            log(f"running {len(todo)} trials on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
-            attempt = len(manifest.get("resumes", []))
-            tuner = tune.Tuner(
-                tune.with_resources(_trainable, {"cpu": 1}),
-                param_space={"spec": tune.grid_search(todo)},
-                tune_config=tune.TuneConfig(reuse_actors=True,
-                                            trial_name_creator=lambda t: t.config["spec"]["trial_id"],
-                                            trial_dirname_creator=lambda t: t.config["spec"]["trial_id"]),
-                run_config=tune.RunConfig(storage_path=str(run_dir / "tune"), name=f"attempt{attempt}", verbose=0,
-                                          callbacks=[progress.callback],
-                                          failure_config=tune.FailureConfig(max_failures=retries)),
-            )
-            try:
-                with raysession.messages_to(run_dir / "ray-messages.log"):
-                    tuner.fit()
-            finally:
-                manifest.setdefault("retries", []).extend(progress.retries)
+            run_under_tune(todo, run_dir, retries, manifest.resumes, log, on_retry=manifest.retried)
     finally:
         ray.shutdown()
-    frame = results.combine(run_dir)
-    done = results.finished_trials(run_dir)
-    failed = sorted(s["trial_id"] for s in specs if s["trial_id"] not in done)
-    manifest.update({
-        "status": "finished" if not failed else "finished with failures",
-        "failed_trials": failed,
-        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "wall_time_s": round(time.time() - start, 1) + (manifest.get("wall_time_s") or 0.0),
-        "records": len(frame),
-        "demonstrations": {p.name: results_hash(p) for p in sorted((run_dir / "artifacts").glob("demos-*.npz"))},
-    })
-    for trial_id, entry in manifest["trials"].items():
-        worker = results.trial_info(run_dir, trial_id)
-        if worker is not None:
-            entry["worker"] = worker
-    results.write_manifest(run_dir, manifest)
-    return run_dir, failed
-
-
-def results_hash(path: Path) -> str:
-    from suites.demos import load
-
-    return load(path).meta["sha256"]
+    frame = runs.combine(run_dir)
+    return run_dir, manifest.finish(len(frame))

@@ -1,0 +1,345 @@
+"""The declarative registry: tasks, methods and suites are TOML data files, validated on load.
+
+- ``suites/config/tasks.toml``: environments, the paper's features, NIW grids, experts.
+- ``suites/config/methods.toml``: methods (learner, guide, options); a learner's hyperparameters
+  are its config dataclass's defaults (``baselines.ppo.PPOConfig``...), overridden per task in
+  ``suites/config/hyperparams/<learner>.toml`` and per method in its ``params``.
+- ``suites/defs/<suite>.toml``: a suite = settings x methods x seeds, with budgets.
+
+The dataclasses below are the schema (:mod:`suites.definition.schema` reads a table into them), so
+any mistake is a :class:`DefinitionError` naming the file, the field and what is allowed, and a bad
+definition stops the run before anything is trained.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from suites.definition.schema import DefinitionError, Place, check_value, read_fields, read_file, rule, table_of
+
+__all__ = ["DefinitionError", "Task", "Method", "Setting", "Suite", "load_tasks", "load_methods", "load_suite",
+           "list_suites", "load_hyperparams", "config_class", "noise_setting_name", "noise_names"]
+
+PACKAGE = Path(__file__).resolve().parent.parent
+DEFS_DIR = PACKAGE / "defs"
+CONFIG_DIR = PACKAGE / "config"
+
+# learner -> the config dataclass its `params` are checked against ("module:Class")
+LEARNER_CONFIGS = {
+    "ppo": "baselines.ppo:PPOConfig",
+    "ppo_finetune": "baselines.ppo:PPOConfig",
+    "dqfd": "baselines.dqfd:DQfDConfig",
+    "bc": "baselines.bc:BCConfig",
+    "expert": None,
+    "knowledge": None,
+}
+LEARNERS = tuple(LEARNER_CONFIGS)
+TRAINING_LEARNERS = ("ppo", "ppo_finetune", "dqfd")  # learning curves; the others are flat lines
+GUIDES = ("none", "switch", "concat")
+ESTIMATORS = ("mle", "bdeu")
+THRESHOLD_SOURCES = ("niw", "paper")
+ENVS = ("cartpole", "catcher", "flappybird")
+PHYSICS_FIELDS = ("pole_length", "cart_mass")
+
+
+# ---------------------------------------------------------------------------------------------- tasks
+@dataclass(frozen=True)
+class Task:
+    name: str = field(metadata=rule(read=False))
+    env: str = field(metadata=rule(choices=ENVS))
+    obs_dim: int = field(metadata=rule(minimum=1))
+    n_actions: int = field(metadata=rule(minimum=2))
+    expert: str
+    demo_pairs: int = field(metadata=rule(minimum=1))
+    solved_return: float
+    max_episode_steps: int = field(metadata=rule(minimum=1))
+    features: tuple[str, ...]
+    niw_grid: dict
+    paper_thresholds: dict
+    physics: dict = field(default_factory=dict)
+    action_names: tuple[str, ...] = ()  # default: "0", "1", ...
+    feature_labels: tuple[str, ...] = ()  # default: the feature names
+    projection: tuple | None = None
+    offset: tuple | None = None
+    env_kwargs: dict = field(default_factory=dict)
+    action_order: tuple[int, ...] | None = None  # actions listed left to right, when not 0..n-1
+
+    def physical_rank(self, actions):
+        """Action indices -> their rank in the physical order (the NIW distance needs that order)."""
+        import numpy as np
+
+        if self.action_order is None:
+            return np.asarray(actions)
+        rank = np.empty(self.n_actions, dtype=np.int64)
+        rank[list(self.action_order)] = np.arange(self.n_actions)
+        return rank[np.asarray(actions)]
+
+
+def _task(place: Place, name: str, table: Any) -> Task:
+    values = read_fields(Task, place, table, given={"name": name})
+    features = values["features"]
+    for key in ("niw_grid", "paper_thresholds"):
+        if sorted(values[key]) != sorted(features):
+            place.fail_here(key, f"must have one entry per feature ({', '.join(features)})")
+    values["niw_grid"] = {k: [float(v) for v in vals] for k, vals in values["niw_grid"].items()}
+    values["paper_thresholds"] = {k: float(v) for k, v in values["paper_thresholds"].items()}
+    labels = values.setdefault("feature_labels", features) or features
+    if len(labels) != len(features):
+        place.fail_here("feature_labels", "must have one label per feature")
+    values["feature_labels"] = labels
+    n = values["n_actions"]
+    names = values.get("action_names") or tuple(str(a) for a in range(n))
+    if len(names) != n:
+        place.fail_here("action_names", f"must list {n} names")
+    values["action_names"] = names
+    order = values.get("action_order")
+    if order is not None and sorted(order) != list(range(n)):
+        place.fail_here("action_order", f"must be a permutation of 0..{n - 1}")
+    for key in ("projection", "offset"):
+        if values.get(key) is not None:
+            values[key] = tuple(tuple(r) if isinstance(r, list) else r for r in values[key])
+    return Task(**values)
+
+
+def load_tasks(path: Path = CONFIG_DIR / "tasks.toml") -> dict[str, Task]:
+    data = read_file(path)
+    return {name: _task(Place(path, name), name, table) for name, table in data.items()}
+
+
+# ---------------------------------------------------------------------------------------------- methods
+@dataclass(frozen=True)
+class Method:
+    name: str = field(metadata=rule(read=False))
+    learner: str = field(metadata=rule(choices=LEARNERS))
+    label: str = ""  # default: the name
+    guide: str = field(default="none", metadata=rule(choices=GUIDES))
+    threshold: float = field(default=0.8, metadata=rule(minimum=0.0))
+    estimator: str = field(default="mle", metadata=rule(key="knowledge.estimator", choices=ESTIMATORS))
+    thresholds: str = field(default="niw", metadata=rule(key="knowledge.thresholds", choices=THRESHOLD_SOURCES))
+    params: dict = field(default_factory=dict)
+    eval_episodes: int = field(default=100, metadata=rule(minimum=1))
+    pretrain_episodes: int = field(default=0, metadata=rule(minimum=0))
+    max_episodes: int | None = field(default=None, metadata=rule(minimum=1))  # caps the episode budget (cost)
+    description: str = ""
+
+    @property
+    def needs_knowledge(self) -> bool:
+        return self.guide != "none" or self.learner == "knowledge"
+
+    @property
+    def needs_demos(self) -> bool:
+        return self.needs_knowledge or self.learner in ("dqfd", "bc")
+
+    @property
+    def trains(self) -> bool:
+        return self.learner in TRAINING_LEARNERS
+
+
+def config_class(learner: str):
+    """The config dataclass of a learner (imported on demand: DQfD and BC pull in more code)."""
+    module, name = LEARNER_CONFIGS[learner].split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def check_params(place: Place, params: Any, learner: str = "ppo") -> dict:
+    """Hyperparameters must be fields of the learner's config, of their annotated type, in range."""
+    if LEARNER_CONFIGS.get(learner) is None:
+        if params:
+            place.fail(place.where, f"the {learner} learner takes no params")
+        return {}
+    cls = config_class(learner)
+    values = read_fields(cls, place, params, only_present=True)
+    try:
+        cls(**values)
+    except (ValueError, TypeError) as exc:
+        place.fail(place.where, str(exc))
+    return values
+
+
+def _method(place: Place, name: str, table: Any) -> Method:
+    values = read_fields(Method, place, table, given={"name": name})
+    values["label"] = values.get("label") or name
+    values["params"] = check_params(place.at("params"), values.get("params", {}), values["learner"])
+    method = Method(**values)
+    if method.learner != "ppo" and method.guide != "none":
+        place.fail_here("guide", "only the ppo learner takes a guide")
+    if (method.learner == "ppo_finetune") != (method.pretrain_episodes > 0):
+        place.fail_here("pretrain_episodes", "a positive count is needed by, and only by, ppo_finetune")
+    return method
+
+
+def load_methods(path: Path = CONFIG_DIR / "methods.toml") -> dict[str, Method]:
+    data = read_file(path)
+    return {name: _method(Place(path, name), name, table) for name, table in data.items()}
+
+
+def load_hyperparams(learner: str = "ppo") -> dict[str, dict]:
+    """Per-task overrides of a learner's config defaults (rl-zoo style): config/hyperparams/<learner>.toml."""
+    family = "ppo" if learner == "ppo_finetune" else learner
+    path = CONFIG_DIR / "hyperparams" / f"{family}.toml"
+    if LEARNER_CONFIGS.get(family) is None or not path.exists():
+        return {}
+    data = read_file(path)
+    return {task: check_params(Place(path, task), table, family) for task, table in data.items()}
+
+
+# ---------------------------------------------------------------------------------------------- suites
+def noise_setting_name(setting: str, phi: float) -> str:
+    """The setting name of a noise setting's evaluation rows at one noise level."""
+    return f"{setting}_phi{phi:.2f}"
+
+
+def noise_names(setting: dict) -> list[str]:
+    """The evaluation-row settings of a (manifest) setting's noise levels, in Phi order."""
+    return [noise_setting_name(setting["name"], phi) for phi in setting.get("noise", [])]
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One experimental condition: a task, the MDP the agent learns in, and how it is measured.
+
+    ``physics`` is the MDP the agent learns and is evaluated in; ``source_physics`` is where the
+    demonstrations (and PPO-finetune's pre-training) come from: equal except in generalization.
+    """
+
+    name: str
+    task: str
+    episodes: int = field(metadata=rule(minimum=1))
+    methods: tuple[str, ...] = field(metadata=rule(read=False))  # the setting's own list or the suite's
+    physics: dict = field(default_factory=dict, metadata=rule(read=False))
+    source_physics: dict = field(default_factory=dict, metadata=rule(read=False))
+    figure: str = ""
+    sparse_T: int | None = field(default=None, metadata=rule(key="reward.sparse_T", minimum=1))  # sum of the
+    # last T rewards every T steps
+    sparse_flush: bool = field(default=False, metadata=rule(key="reward.flush"))  # deliver the partial window
+    # at episode end (not the paper's wording)
+    noise: tuple[float, ...] = field(default=(), metadata=rule(key="noise.phi"))  # Phi values: trained without
+    # noise, evaluated with o = s + zeta
+    noise_rollouts: int = field(default=500, metadata=rule(key="noise.rollouts", minimum=1))
+    suite: str = field(default="", metadata=rule(read=False))  # the suite file that defined it (`all` differs)
+
+    def noise_setting(self, phi: float) -> str:
+        """The setting name of the evaluation rows at one noise level."""
+        return noise_setting_name(self.name, phi)
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str = field(metadata=rule(read=False))
+    path: Path = field(metadata=rule(read=False))
+    description: str = ""
+    seeds: int = field(default=5, metadata=rule(minimum=1))
+    settings: tuple[Setting, ...] = field(default=(), metadata=rule(read=False))
+    smoke_seeds: int = field(default=1, metadata=rule(key="smoke.seeds", minimum=1))
+    smoke_episodes: int = field(default=20, metadata=rule(key="smoke.episodes", minimum=1))
+    smoke_params: dict = field(default_factory=dict, metadata=rule(key="smoke.params"))
+    smoke_noise_rollouts: int = field(default=20, metadata=rule(key="smoke.noise_rollouts", minimum=1))
+
+    @property
+    def methods(self) -> tuple[str, ...]:
+        seen: dict[str, None] = {}
+        for s in self.settings:
+            seen.update(dict.fromkeys(s.methods))
+        return tuple(seen)
+
+    @property
+    def n_trials(self) -> int:
+        return self.seeds * sum(len(s.methods) for s in self.settings)
+
+    def to_dict(self) -> dict:
+        out = dataclasses.asdict(self)
+        out["path"] = self.path.name
+        return out
+
+
+SETTING_EXTRA = ("methods", "physics", "source_physics")  # read by _setting itself
+SUITE_EXTRA = ("methods", "settings", "include")
+
+
+def list_suites() -> list[str]:
+    return sorted(p.stem for p in DEFS_DIR.glob("*.toml"))
+
+
+def _physics(place: Place, table: Any, task: Task) -> dict:
+    allowed = PHYSICS_FIELDS if task.env == "cartpole" else ()
+    table = table_of(place, table, allowed)
+    return {**task.physics, **{k: check_value(place, k, v, float, minimum=1e-6) for k, v in table.items()}}
+
+
+def _method_list(place: Place, key: str, names: Any, methods: dict) -> tuple[str, ...]:
+    if not isinstance(names, list) or not names:
+        place.fail_here(key, "must be a non-empty list of method names")
+    for i, m in enumerate(names):
+        if m not in methods:
+            place.fail_here(f"{key}[{i}]", f"unknown method {m!r}; allowed: {', '.join(methods)}")
+    if len(set(names)) != len(names):
+        place.fail_here(key, "lists a method twice")
+    return tuple(names)
+
+
+def _setting(place: Place, table: Any, suite_methods: tuple | None, tasks: dict, methods: dict,
+             suite_name: str) -> Setting:
+    values = read_fields(Setting, place, table, extra=SETTING_EXTRA,
+                         given={"methods": (), "suite": suite_name})
+    if values["task"] not in tasks:
+        place.fail_here("task", f"{values['task']!r} is not allowed; allowed: {', '.join(tasks)}")
+    task = tasks[values["task"]]
+    values["physics"] = _physics(place.at("physics"), table.get("physics", {}), task)
+    source = _physics(place.at("source_physics"), table.get("source_physics", {}), task)
+    values["source_physics"] = source if "source_physics" in table else values["physics"]
+    if "methods" in table:
+        values["methods"] = _method_list(place, "methods", table["methods"], methods)
+    elif suite_methods:
+        values["methods"] = suite_methods
+    else:
+        place.fail_here("methods", "required (the suite lists no default methods)")
+    for j, phi in enumerate(values["noise"]):
+        if phi < 0:
+            place.fail_here(f"noise.phi[{j}]", f"must be a number >= 0, got {phi!r}")
+    if values["noise"] and task.env != "cartpole":
+        place.fail_here("noise", "the batched noise evaluation supports the cartpole task only")
+    return Setting(**values)
+
+
+def load_suite(name: str, path: Path | None = None) -> Suite:
+    """Load and validate a suite; unknown names list the suites that exist.
+
+    A suite either lists its own ``settings`` or ``include``s other suites (``all``), whose
+    settings keep their own methods and budgets.
+    """
+    if path is None:
+        if name not in list_suites():
+            raise DefinitionError(f"unknown suite {name!r}; available: {', '.join(list_suites())}")
+        path = DEFS_DIR / f"{name}.toml"
+    data = read_file(path)
+    place = Place(path)
+    tasks, methods = load_tasks(), load_methods()
+    values = read_fields(Suite, place, data, extra=SUITE_EXTRA, given={"name": path.stem, "path": path})
+    values["smoke_params"] = check_params(place.at("smoke.params"), values.get("smoke_params", {}))
+    suite_methods = _method_list(place, "methods", data["methods"], methods) if "methods" in data else None
+    settings: list[Setting] = []
+    if "include" in data:
+        if "settings" in data:
+            place.fail_here("include", "a suite has either settings or include, not both")
+        others = check_value(place, "include", data["include"], list)
+        for j, other in enumerate(others):
+            if other not in list_suites() or other == path.stem:
+                place.fail_here(f"include[{j}]", f"unknown suite {other!r}; allowed: "
+                                + ", ".join(n for n in list_suites() if n != path.stem))
+            settings.extend(load_suite(other).settings)
+    else:
+        if "settings" not in data:
+            place.fail_here("settings", "required field is missing")
+        raw = check_value(place, "settings", data["settings"], list)
+        if not raw:
+            place.fail_here("settings", "at least one setting is needed")
+        settings = [_setting(place.at(f"settings[{i}]"), t, suite_methods, tasks, methods, path.stem)
+                    for i, t in enumerate(raw)]
+    names = [s.name for s in settings] + [s.noise_setting(p) for s in settings for p in s.noise]
+    if len(set(names)) != len(names):
+        place.fail_here("settings", f"setting names must be unique, got {names}")
+    return Suite(**{**values, "settings": tuple(settings)})
