@@ -95,8 +95,7 @@ def test_a_run_folder_whose_report_cannot_be_written_is_one_line(tmp_path):
 def test_an_invalid_claims_file_is_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys):
     from suites import cli as suites_cli
     from suites.definition import claims
-    from suites.store.runs import RUN_FORMAT, write_manifest
-    from suites.store.runs import COLUMNS
+    from suites.store.runs import COLUMNS, RUN_FORMAT, write_manifest
 
     run = tmp_path / "run"
     write_manifest(run, {"run_format": RUN_FORMAT, "suite": {"name": "normal", "settings": []}})

@@ -31,7 +31,7 @@ GATE_FILE = CONFIG_DIR / "gate.toml"
 REFERENCE_DIR = Path(__file__).resolve().parent.parent.parent / "results" / "reference"
 METRICS = ("jump_start", "final")
 MARGIN = 0.10  # non-inferiority margin, relative to the reference mean
-THROUGHPUT_FLOOR = 0.5  # new median steps/s must be >= this share of the reference's
+THROUGHPUT_FLOOR = 0.5  # new median relative speed must be >= this share of the reference's
 ALPHA = 0.05
 
 

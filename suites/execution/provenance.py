@@ -110,16 +110,11 @@ def compute_info() -> dict:
 
 
 def environment_info() -> dict:
-    versions = {}
-    for name in PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
+    have = installed()
     return {
         "python": platform.python_version(),
-        "packages": versions,
-        "environment": package_drift(),
+        "packages": {name: have.get(_norm(name)) for name in PACKAGES},
+        "environment": package_drift(have=have),
         "git": git_info(),
         "machine": {"platform": platform.platform(), "processor": platform.machine(), "cpu_model": cpu_model(),
                     "cpus": os.cpu_count(), "node": platform.node()},

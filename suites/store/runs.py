@@ -139,8 +139,7 @@ def read_manifest(run_dir: Path, require: tuple[str, ...] = ()) -> dict:
     if not path.exists():
         raise RunDirError(f"{run_dir}: no manifest.json (not a run folder)")
     try:
-        raw = path.read_bytes()
-        manifest = json.loads(raw)
+        manifest = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise RunDirError(f"{path}: not valid JSON ({exc})") from None
     if manifest.get("run_format") != RUN_FORMAT:
