@@ -1,7 +1,8 @@
-"""DQfD (Hester et al., AAAI 2018), sized for CartPole-like tasks, as the RLBNK paper's baseline.
+"""DQfD (Hester et al., AAAI 2018), sized for CartPole-like tasks, as the RLBNK paper's baseline;
+one learner trains a block of S independent seeds together.
 
-Reads top to bottom: config, the loss pieces (pure functions), the learner (acting, ``learn``,
-the update, persistence).
+Reads top to bottom: config, the loss pieces (pure functions), the stacked network storage, the
+learner (acting, ``learn``, the update, persistence), one seed's greedy policy.
 
 Loss, per sampled transition i with importance weight w_i (mean over the batch):
     J = w_i * [ H(Q(s,a) - y_1) + lambda_n * H(Q(s,a) - y_n) + lambda_e * demo_i * J_E ]
@@ -24,16 +25,37 @@ env steps, epsilon-greedy with epsilon = 0.01, the target network copied every `
 updates (pre-training updates included). beta goes linearly from beta0 (pre-training and the first
 episode) to 1 at the last episode of ``learn``.
 
-Speed. On this project's CPUs torch's tanh kernel (~3 ns per element, unvectorised) and the
-optimiser's per-step overhead (~120 us) made one torch autograd update cost ~1 ms, i.e. under 1000
-env steps/s with one update per step. The network is still ``baselines.mlp.mlp`` (a torch module,
-so ``state_dict`` and evaluation code see an ordinary Q-network), but its parameters live in one
-flat float32 buffer shared with numpy, and the update (forward, hand-written backward, Adam with
-torch's formula) runs in numpy on that buffer: ~0.26 ms per update with sampling and priorities,
-~2700-3000 env steps/s with one update per step. tests/test_dqfd.py checks the gradient against
-torch autograd of the same loss and the Adam step against ``torch.optim.Adam``. Acting reads the
-live weights, so the acting copy is always the current network. numpy's BLAS is held to one
-thread (``set_blas_threads``), as torch is.
+Seeds. ``DQfD(..., seeds=[s_0, ..., s_{S-1}])`` is S independent runs of that algorithm: seed i has
+its own network (``torch.manual_seed(s_i)`` then :func:`baselines.mlp.mlp`, as a single run would
+build it), target network, Adam moments and step count, ``np.random.default_rng(s_i)`` (the only
+source of its draws, consumed in the same order every time: per env step one row of uniforms for
+explore?, the random action and the batch's stratified replay draws, per pre-training update the
+latter), prioritized replay (the demonstrations are shared data, their priorities are the seed's),
+n-step windows, episode counter and beta. ``learn(venv, episodes)`` steps environment i for seed i
+(``venv`` is a :mod:`baselines.vector_env` object); a seed that has run its episodes stops and the
+others go on in a smaller stack. The work of the seeds is batched: every array has a leading seed
+axis, products are stacked ``np.matmul`` calls (one BLAS call per seed's matrix, the same shapes
+whatever the stack), everything else is elementwise or a reduction along a contiguous last axis,
+and a Python loop over the seeds is left where numpy has no stacked form (``searchsorted``) or
+picks its kernel from the whole call (``power``: see ``replay.importance_weights``). So a seed gets
+the same bits whichever seeds share its block and however many are still running:
+tests/test_dqfd.py checks seed 3's records, networks, Adam state and replay alone, in [0, 1, 2, 3]
+and in [3, 7, 8, 9].
+
+Speed. The update (forward, hand-written backward, Adam with torch's formula) runs in numpy on
+float32 arrays: a torch autograd update costs ~1 ms here (torch's tanh kernel, the optimiser's
+per-step overhead). tests/test_dqfd.py checks the gradient against torch autograd of the same loss
+and the Adam step against ``torch.optim.Adam``. The networks are feature-major (activations
+(S, h, N), one column per state) with the bias folded into each layer's matrix (see ``Layout``),
+and the online and target nets run on the next states in one stacked pass. Measured on one core of
+this project's 2-core machine (``taskset -c 0``, CartPole ``VectorCartPole``, best of 3-5 runs; the
+single-seed version: ~2,900 env steps/s), env steps/s per core while every seed of the block runs:
+S = 1: ~2,500, S = 5: ~5,500, S = 10: ~6,500, S = 20: ~7,600 (pre-training: ~3,700 / 7,000 / 7,800 /
+8,300 seed-updates/s). The update bounds it, ~120 us per seed at S = 20: ~45 us of arithmetic
+(~4 MFLOP of products at ~150 GFLOP/s, tanh on 41k activations at ~0.34 ns), ~20 us for the
+prioritized draw (prefix sums, one ``searchsorted`` per seed), ~10 us Adam (13 passes over the
+4,610 parameters), and priority updates, gathers and numpy's per-call overhead (~200 calls a step,
+shared by the seeds). numpy's BLAS is held to one thread (``set_blas_threads``), as torch is.
 
 The replay (demonstrations included) is not part of ``state_dict``, as PPO's rollout is not.
 """
@@ -43,15 +65,15 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Iterator
+from typing import Iterator, Sequence
 
-import gymnasium as gym
 import numpy as np
 import torch
 
-from baselines.mlp import forward, mlp, set_torch_threads
-from baselines.records import EpisodeRecord, true_reward
-from baselines.replay import Batch, NStepAccumulator, PrioritizedReplay, demo_transitions
+from baselines.mlp import mlp, set_torch_threads
+from baselines.records import EpisodeRecord
+from baselines.replay import Batch, NStepBuffer, PrioritizedReplay, demo_transitions
+from baselines.vector_env import as_vector
 
 
 @dataclass
@@ -91,21 +113,37 @@ class DQfDConfig:
             raise ValueError("eps_a and eps_d must be positive (a zero priority is never replayed)")
 
 
-# ----------------------------------------------------------------- loss pieces (numpy)
+UNIFORM_CHUNK = 64  # rows of uniforms drawn per generator call (one call per seed per chunk)
+
+
+# ----------------------------------------------------------------- loss pieces (numpy, any leading shape)
+def margin_table(n_actions: int, margin: float, dtype=np.float32) -> np.ndarray:
+    """l(a_E, a) as a matrix: row a_E holds ``margin`` everywhere but at a_E (exactly 0 there, so
+    Q + l keeps Q(s, a_E) bit for bit)."""
+    table = np.full((n_actions, n_actions), margin, dtype=dtype)
+    np.fill_diagonal(table, 0.0)
+    return table
+
+
 def margin_loss(q: np.ndarray, expert_action: np.ndarray, margin: float) -> np.ndarray:
     """J_E per row: max_a [Q(s,a) + l(a_E,a)] - Q(s,a_E), l = margin for a != a_E, else 0."""
     q = np.asarray(q)
-    rows = np.arange(len(q))
-    aug = q + margin
-    aug[rows, expert_action] -= margin
-    return aug.max(axis=1) - q[rows, expert_action]
+    a = np.asarray(expert_action)
+    aug = q + margin_table(q.shape[-1], margin, q.dtype)[a]
+    return aug.max(axis=-1) - np.take_along_axis(q, a[..., None], -1)[..., 0]
 
 
 def double_q_target(q_online_next: np.ndarray, q_target_next: np.ndarray, reward: np.ndarray,
                     discount: np.ndarray) -> np.ndarray:
     """reward + discount * Q_target(s', argmax_a Q_online(s', a))."""
-    a = np.argmax(q_online_next, axis=1)
-    return reward + discount * q_target_next[np.arange(len(a)), a]
+    a = np.argmax(q_online_next, axis=-1)
+    return reward + discount * np.take_along_axis(q_target_next, a[..., None], -1)[..., 0]
+
+
+def tanh_grad(h: np.ndarray) -> np.ndarray:
+    """1 - h**2 for h = tanh(z): d tanh / dz."""
+    out = np.multiply(h, h)
+    return np.subtract(1.0, out, out=out)
 
 
 def huber(x: np.ndarray, delta: float) -> np.ndarray:
@@ -114,49 +152,154 @@ def huber(x: np.ndarray, delta: float) -> np.ndarray:
 
 
 # ----------------------------------------------------------------- network storage
-class FlatMLP:
-    """The parameters of an :func:`mlp` module moved into one flat float32 buffer, viewed from numpy.
+class Layout:
+    """Where the parameters of an :func:`mlp` module sit in a flat float32 vector (``theta[i]`` of a
+    stack): layer l as one (out, in + 1) row-major matrix [W_l | b_l], the bias as a last column.
 
-    ``theta`` (numpy) and the module's parameters share memory, so a numpy update is the module's
-    update and ``module.load_state_dict`` writes into ``theta``.
+    With a row of ones under every layer's input the bias is then part of the product (no separate
+    broadcast add, ~4 us per 192 x 64 activation), and ``dz @ [h; 1]^T`` is the weight and bias
+    gradient in one product. ``to_torch``/``from_torch`` convert a vector to and from torch's
+    ``parameters_to_vector`` order (W1, b1, W2, b2, W3, b3), the order of ``state_dict``.
     """
 
-    def __init__(self, module: torch.nn.Sequential):
-        params = list(module.parameters())  # W1, b1, W2, b2, W3, b3
-        flat = torch.cat([p.detach().reshape(-1) for p in params]).contiguous()
-        self.shapes, self.slices = [], []
-        offset = 0
-        for p in params:
-            n = p.numel()
-            p.data = flat[offset: offset + n].view_as(p)
-            self.shapes.append(tuple(p.shape))
-            self.slices.append(slice(offset, offset + n))
-            offset += n
-        self.module = module
-        self._flat = flat  # keeps the storage alive
-        self.theta = flat.numpy()
+    def __init__(self, obs_dim: int, n_actions: int, hidden: int):
+        self.obs_dim, self.n_actions, self.hidden = obs_dim, n_actions, hidden
+        self.shapes = [(hidden, obs_dim + 1), (hidden, hidden + 1), (n_actions, hidden + 1)]
+        self.slices, offset, torch_order = [], 0, []
+        for out, inp in self.shapes:
+            self.slices.append(slice(offset, offset + out * inp))
+            block = offset + np.arange(out * inp).reshape(out, inp)
+            torch_order += [block[:, :-1].reshape(-1), block[:, -1]]  # W (out, in) row-major, then b
+            offset += out * inp
         self.size = offset
-        # weight-matrix positions in theta (for L2)
-        self.weight_mask = np.zeros(self.size, dtype=np.float32)
-        for i in (0, 2, 4):
-            self.weight_mask[self.slices[i]] = 1.0
+        self._torch = np.concatenate(torch_order)  # ours[_torch] = torch's vector
+        self.weight_mask = np.zeros(self.size, dtype=np.float32)  # weight entries, not biases (for L2)
+        for mat in self.views(self.weight_mask[None]):
+            mat[..., :-1] = 1.0
 
-    def views(self, vec: np.ndarray) -> list[np.ndarray]:
-        """[W1 (h,d), b1, W2 (h,h), b2, W3 (A,h), b3] as views of ``vec``: the buffer's own (torch,
-        (out, in)) layout, which the gradients are written in."""
-        return [vec[s].reshape(shape) for s, shape in zip(self.slices, self.shapes)]
+    def views(self, stack: np.ndarray) -> list[np.ndarray]:
+        """[M1 (S, h, d+1), M2 (S, h, h+1), M3 (S, A, h+1)]: views of an (S, size) stack."""
+        return [stack[:, s].reshape((len(stack),) + shape) for s, shape in zip(self.slices, self.shapes)]
 
-    def weights(self, vec: np.ndarray) -> list[np.ndarray]:
-        """The same views as :func:`baselines.mlp.forward` takes them: every W as (in, out)."""
-        return [v.T if v.ndim == 2 else v for v in self.views(vec)]
+    def to_torch(self, row: np.ndarray) -> np.ndarray:
+        return np.asarray(row)[self._torch]
+
+    def from_torch(self, vec: np.ndarray) -> np.ndarray:
+        out = np.empty(self.size, dtype=np.float32)
+        out[self._torch] = vec
+        return out
+
+    def row(self, module: torch.nn.Module) -> np.ndarray:
+        return self.from_torch(torch.nn.utils.parameters_to_vector(module.parameters()).detach().numpy())
+
+    def module(self, row: np.ndarray) -> torch.nn.Sequential:
+        """A fresh :func:`mlp` holding a copy of the parameters ``row``."""
+        net = mlp(self.obs_dim, self.n_actions, self.hidden)
+        vec = torch.from_numpy(np.array(self.to_torch(row), dtype=np.float32))
+        torch.nn.utils.vector_to_parameters(vec, net.parameters())
+        return net
+
+
+def with_ones(x: np.ndarray) -> np.ndarray:
+    """Feature-major inputs (S, d, N) with a row of ones appended -> (S, d+1, N) (the bias input)."""
+    out = np.empty((x.shape[0], x.shape[1] + 1, x.shape[2]), dtype=np.float32)
+    out[:, :-1] = x
+    out[:, -1] = 1.0
+    return out
+
+
+def stacked_forward(mats: list[np.ndarray], x: np.ndarray, keep: bool = False):
+    """Network k on the columns of x[k]: feature-major (..., d+1, N) inputs with a last row of ones,
+    matrices (..., out, in + 1) (the inputs broadcast against them: (2, S) stacks of online and target
+    nets on (S, d+1, N) inputs) -> Q (..., A, N); ``keep`` also returns both hidden activations (..., h+1, N),
+    ones row included, for the backward pass.
+
+    Feature-major because OpenBLAS is fastest here on ``M @ X`` with both operands as stored (measured
+    ~1.5x faster than ``X @ W.T`` for the 64 x 64 layer)."""
+    m1, m2, m3 = mats
+    hidden = m1.shape[-2]
+    shape = m1.shape[:-2] + (hidden + 1, x.shape[-1])  # the matrices carry every leading axis
+    h1 = np.empty(shape, dtype=np.float32)
+    h2 = np.empty_like(h1)
+    h1[..., hidden, :] = h2[..., hidden, :] = 1.0
+    z1, z2 = h1[..., :hidden, :], h2[..., :hidden, :]  # each net's block is contiguous: one tanh loop per net
+    np.matmul(m1, x, out=z1)
+    np.tanh(z1, out=z1)
+    np.matmul(m2, h1, out=z2)
+    np.tanh(z2, out=z2)
+    q = np.matmul(m3, h2)
+    return (q, h1, h2) if keep else q
+
+
+def greedy(q: np.ndarray) -> np.ndarray:
+    """argmax over the action axis of (..., A, N) Q values, the first action on ties (as np.argmax),
+    by comparisons: ``np.argmax(q, axis=-2)`` over so short a middle axis costs ~10 us a call."""
+    if q.shape[-2] == 2:
+        return (q[..., 1, :] > q[..., 0, :]).astype(np.int64)
+    best, idx = q[..., 0, :], np.zeros(q.shape[:-2] + q.shape[-1:], dtype=np.int64)
+    for j in range(1, q.shape[-2]):
+        better = q[..., j, :] > best
+        idx[better] = j
+        best = np.where(better, q[..., j, :], best)
+    return idx
+
+
+class _Positions:
+    """Flat positions of the entries arr[s, a[s, j], j] (j < cols) of a C-contiguous (S, A, N) array,
+    cheaper than ``take_along_axis``; the (seed, column) part is cached per shape."""
+
+    def __init__(self):
+        self._base: dict[tuple, np.ndarray] = {}
+
+    def __call__(self, shape: tuple, a: np.ndarray) -> np.ndarray:
+        n_seeds, n_act, n_col = shape
+        key = (n_seeds, n_act, n_col, a.shape[1])
+        base = self._base.get(key)
+        if base is None:
+            base = self._base[key] = np.arange(n_seeds)[:, None] * (n_act * n_col) + np.arange(a.shape[1])
+        return base + a * n_col
+
+
+class Nets:
+    """The network state of some seeds, stacked along the seed axis: parameters and target
+    parameters (one (2, S, size) array, so that both nets run on the next states in one stacked
+    product), Adam moments and step count, update count. ``take``/``put`` move seeds between a
+    block's full stack and the working stack of the seeds still running."""
+
+    ARRAYS = ("params", "adam_m", "adam_v", "adam_t", "updates")
+
+    def __init__(self, layout: Layout, params: np.ndarray, adam_m: np.ndarray, adam_v: np.ndarray,
+                 adam_t: np.ndarray, updates: np.ndarray):
+        self.layout = layout
+        # C order, so that the views below are views (params[:, rows] comes out in another order)
+        self.params = np.ascontiguousarray(params)
+        self.adam_m, self.adam_v, self.adam_t, self.updates = adam_m, adam_v, adam_t, updates
+        self.theta, self.target = self.params  # views: (S, size) each
+        self.n = n = len(self.theta)
+        self.grad = np.zeros_like(self.theta)
+        self.tmp = (np.empty_like(self.theta), np.empty_like(self.theta))  # scratch (gradient, Adam)
+        # views made once: the arrays are only ever updated in place
+        self.mats = layout.views(self.theta)
+        self.target_mats = layout.views(self.target)
+        both = layout.views(self.params.reshape(2 * n, -1))
+        self.pair_mats = [m.reshape((2, n) + m.shape[1:]) for m in both]  # (2, S, out, in): online, target
+        self.grads = layout.views(self.grad)
+
+    def take(self, rows: np.ndarray) -> "Nets":
+        return Nets(self.layout, self.params[:, rows], *(getattr(self, k)[rows] for k in self.ARRAYS[1:]))
+
+    def put(self, rows: np.ndarray, other: "Nets") -> None:
+        self.params[:, rows] = other.params
+        for k in self.ARRAYS[1:]:
+            getattr(self, k)[rows] = getattr(other, k)
 
 
 def set_blas_threads() -> None:
     """One BLAS thread for numpy, as ``set_torch_threads`` does for torch.
 
-    OpenBLAS threads the update's (192 x 64) @ (64 x 64) products over both cores; with other trials
-    on the machine its spinning threads cut throughput by up to 10x (measured: ~200 instead of ~2000
-    env steps/s).
+    OpenBLAS threads the update's 64 x 65 by 65 x 128 products over the cores; with other trials on
+    the machine its spinning threads cut throughput by up to 10x (measured for the single-seed
+    version: ~200 instead of ~2000 env steps/s).
     """
     global _BLAS_LIMIT
     if _BLAS_LIMIT is None:
@@ -168,230 +311,350 @@ def set_blas_threads() -> None:
 _BLAS_LIMIT = None
 
 
+class _Uniforms:
+    """Each seed's own stream of uniforms in rows of ``width``, drawn ``UNIFORM_CHUNK`` rows per
+    generator call. The seeds asking are always the same or fewer (seeds only stop), all at the
+    same row, so seed i's k-th row is the k-th ``width`` draws of its generator in any block."""
+
+    def __init__(self, rngs: list[np.random.Generator], width: int):
+        self.rngs, self.width = rngs, width
+        self.buf = np.empty((len(rngs), UNIFORM_CHUNK, width))
+        self.pos = UNIFORM_CHUNK
+
+    def next(self, sid: np.ndarray) -> np.ndarray:
+        if self.pos == UNIFORM_CHUNK:
+            for i in sid:
+                self.buf[i] = self.rngs[i].random((UNIFORM_CHUNK, self.width))
+            self.pos = 0
+        self.pos += 1
+        return self.buf[sid, self.pos - 1]
+
+
 # ----------------------------------------------------------------- learner
 class DQfD:
-    """DQfD learner; ``learn`` yields an :class:`EpisodeRecord` per finished episode.
+    """DQfD learner for a block of seeds; ``learn`` yields (seed index, :class:`EpisodeRecord`) per
+    finished episode.
 
     ``demos``: any object with arrays obs, actions, rewards, next_obs, terminated, truncated
     (consecutive transitions of expert episodes, in order), or None for plain prioritized double DQN
     with n-step returns.
     """
 
-    def __init__(self, obs_dim: int, n_actions: int, config: DQfDConfig | None = None, seed: int = 0,
-                 demos=None):
+    def __init__(self, obs_dim: int, n_actions: int, config: DQfDConfig | None = None,
+                 seeds: Sequence[int] = (0,), demos=None):
         set_torch_threads()
         set_blas_threads()
         cfg = self.config = config or DQfDConfig()
-        self.obs_dim, self.n_actions, self.seed = obs_dim, n_actions, seed
-        torch.manual_seed(seed)
-        self.rng = np.random.default_rng(seed)
-        self.q_net = mlp(obs_dim, n_actions, cfg.hidden)
-        self.flat = FlatMLP(self.q_net)
-        self.theta = self.flat.theta
-        self.params = self.flat.weights(self.theta)  # float32, shared with the torch module
-        self.target_theta = self.theta.copy()
-        self.target_params = self.flat.weights(self.target_theta)
-        self.grad = np.zeros_like(self.theta)
-        self.grads = self.flat.views(self.grad)
-        self.adam_m = np.zeros_like(self.theta)
-        self.adam_v = np.zeros_like(self.theta)
-        self.adam_t = 0
-        self.updates = 0
-        self.pretrained = False
-        demo_rows = demo_transitions(demos, cfg.n_step, cfg.gamma) if demos is not None else []
+        self.seeds = [int(s) for s in seeds]
+        if not self.seeds:
+            raise ValueError("DQfD needs at least one seed")
+        self.obs_dim, self.n_actions = obs_dim, n_actions
+        n = self.n_seeds = len(self.seeds)
+        self.layout = Layout(obs_dim, n_actions, cfg.hidden)
+        theta = np.zeros((n, self.layout.size), dtype=np.float32)
+        for i, seed in enumerate(self.seeds):
+            torch.manual_seed(seed)  # seed i's initial network is the one a single run of it builds
+            theta[i] = self.layout.row(mlp(obs_dim, n_actions, cfg.hidden))
+        self.nets = Nets(self.layout, np.stack([theta, theta]), np.zeros_like(theta), np.zeros_like(theta),
+                         np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64))
+        self.rngs = [np.random.default_rng(seed) for seed in self.seeds]
+        self.pretrained = np.zeros(n, dtype=bool)
         if demos is not None and np.any(np.asarray(demos.actions) >= n_actions):
             raise ValueError("demonstration actions outside [0, n_actions)")
-        self.replay = PrioritizedReplay(obs_dim, demo_rows, cfg.buffer_size, cfg.alpha, cfg.eps_a, cfg.eps_d,
+        demo_rows = demo_transitions(demos, cfg.n_step, cfg.gamma) if demos is not None else []
+        self.replay = PrioritizedReplay(n, obs_dim, demo_rows, cfg.buffer_size, cfg.alpha, cfg.eps_a, cfg.eps_d,
                                         block=cfg.tree_block)
-        self.beta = cfg.beta0
-        self._margin = np.full((n_actions, n_actions), cfg.margin, dtype=np.float32)
-        np.fill_diagonal(self._margin, 0.0)
-        self.last_loss = math.nan
-        self._epsilon = cfg.epsilon
+        self._margin = margin_table(n_actions, cfg.margin)
+        self._l2 = (2.0 * cfg.lambda_l2) * self.layout.weight_mask  # d(L2)/d(theta) = this * theta
+        self._bias_corr = np.zeros((0, 2), dtype=np.float32)
+        self._positions = _Positions()
 
     # ----------------------------------------------------------------- acting
-    def q_values(self, obs: np.ndarray) -> np.ndarray:
-        return forward(self.params, np.asarray(obs, dtype=np.float32))
-
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> int:
-        """Greedy action (``deterministic``), else epsilon-greedy with the current epsilon."""
-        if not deterministic and self.rng.random() < self._epsilon:
-            return int(self.rng.integers(self.n_actions))
-        return int(np.argmax(self.q_values(obs)))
-
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """Greedy actions for a batch (N, d); for vectorised evaluation."""
-        return np.argmax(self.q_values(obs), axis=1)
+        """Greedy actions, row i of obs (S, d) through seed i's network -> (S,)."""
+        return self._greedy(self.nets, np.asarray(obs, dtype=np.float32))
 
-    def _set_epsilon(self, env_steps: int) -> None:
+    def _greedy(self, nets: Nets, obs: np.ndarray) -> np.ndarray:
+        return greedy(stacked_forward(nets.mats, with_ones(obs[:, :, None])))[:, 0]
+
+    def policy(self, i: int) -> "GreedyPolicy":
+        """Seed i's greedy policy (reads the live weights)."""
+        if not 0 <= i < self.n_seeds:
+            raise IndexError(f"seed index {i} outside [0, {self.n_seeds})")
+        return GreedyPolicy(self, i)
+
+    def epsilon(self, env_steps: int) -> float:
+        """Exploration rate after ``env_steps`` steps of ``learn``."""
         cfg = self.config
         if cfg.epsilon_decay_steps > 0 and env_steps < cfg.epsilon_decay_steps:
             frac = env_steps / cfg.epsilon_decay_steps
-            self._epsilon = cfg.epsilon_start + frac * (cfg.epsilon - cfg.epsilon_start)
-        else:
-            self._epsilon = cfg.epsilon
+            return cfg.epsilon_start + frac * (cfg.epsilon - cfg.epsilon_start)
+        return cfg.epsilon
+
+    def _beta(self, episode: np.ndarray, episodes: int) -> np.ndarray:
+        """beta by each seed's own episode index: beta0 at its first episode, 1 at its last."""
+        b0 = self.config.beta0
+        return b0 + (1.0 - b0) * ((episode - 1) / (episodes - 1) if episodes > 1 else np.ones(len(episode)))
 
     # ----------------------------------------------------------------- learning loop
     def pretrain(self, steps: int | None = None) -> None:
-        """``steps`` (default ``pretrain_steps``) updates on the demonstrations only, before interaction."""
+        """``steps`` (default ``pretrain_steps``) updates on the demonstrations only, before
+        interaction, for every seed not pre-trained yet (batched)."""
         steps = self.config.pretrain_steps if steps is None else steps
-        if self.replay.agent_size:
+        sid = np.flatnonzero(~self.pretrained)
+        if not len(sid):
+            return
+        if self.replay.agent_size[sid].any():
             raise RuntimeError("pre-training must come before any interaction")
         if self.replay.n_demo and steps > 0:
-            self.beta = self.config.beta0
+            nets = self.nets if len(sid) == self.n_seeds else self.nets.take(sid)
+            uniforms = _Uniforms(self.rngs, self.config.batch_size)
+            beta = np.full(len(sid), self.config.beta0)
             for _ in range(steps):
-                self.train_step()
-        self.pretrained = True
+                self.train_step(nets, sid, uniforms.next(sid), beta)
+            if nets is not self.nets:
+                self.nets.put(sid, nets)
+        self.pretrained[sid] = True
 
-    def learn(self, env: gym.Env, episodes: int, seed: int | None = None) -> Iterator[EpisodeRecord]:
-        """Pre-train (once), then train for ``episodes`` episodes; the first reset uses ``seed``."""
+    def learn(self, venv, episodes: int) -> Iterator[tuple[int, EpisodeRecord]]:
+        """Pre-train (once), then train every seed for ``episodes`` episodes in ``venv`` (environment i
+        for seed i; first reset ``venv.reset(seeds)``; a gymnasium env when there is one seed).
+        Yields (seed index, record) as episodes end, seeds in index order within a step."""
         cfg = self.config
+        venv = as_vector(venv)
+        n, n_act, bsz = self.n_seeds, self.n_actions, cfg.batch_size
+        if venv.num_envs != n:
+            raise ValueError(f"{venv.num_envs} environments for {n} seeds")
         start = time.perf_counter()
-        if not self.pretrained:
-            self.pretrain()
-        acc = NStepAccumulator(cfg.n_step, cfg.gamma)
-        replay, rng = self.replay, self.rng
-        env_steps = 0
-        self._set_epsilon(0)
-        obs, _ = env.reset(seed=self.seed if seed is None else seed)
-        for episode in range(1, episodes + 1):
-            if episode > 1:
-                obs, _ = env.reset()
-            self.beta = cfg.beta0 + (1.0 - cfg.beta0) * ((episode - 1) / (episodes - 1) if episodes > 1 else 1.0)
-            length = 0
-            ret_true = ret_agent = 0.0
-            while True:
-                if rng.random() < self._epsilon:
-                    action = int(rng.integers(self.n_actions))
-                else:
-                    action = int(np.argmax(forward(self.params, np.asarray(obs, dtype=np.float32))))
-                next_obs, reward, terminated, truncated, info = env.step(action)
-                for t in acc.push(obs, action, reward, next_obs, terminated, truncated):
-                    replay.add(t)
-                length += 1
-                env_steps += 1
-                ret_agent += float(reward)
-                ret_true += true_reward(reward, info)
-                if env_steps % cfg.train_freq == 0 and replay.agent_added >= cfg.learning_starts and len(replay):
-                    self.train_step()
-                if cfg.epsilon_decay_steps:
-                    self._set_epsilon(env_steps)
-                obs = next_obs
-                if terminated or truncated:
-                    break
-            yield EpisodeRecord(
-                episode=episode,
-                env_steps=env_steps,
-                length=length,
-                true_return=ret_true,
-                agent_return=ret_agent,
-                knowledge_share=0.0,
-                wall_time=time.perf_counter() - start,
-            )
+        self.pretrain()
+        if episodes < 1:
+            return
+        replay = self.replay
+        acc = NStepBuffer(n, cfg.n_step, cfg.gamma, self.obs_dim)
+        uniforms = _Uniforms(self.rngs, 2 + bsz)  # per step: explore?, random action, the replay draw
+        episode = np.ones(n, dtype=np.int64)
+        env_steps = np.zeros(n, dtype=np.int64)
+        length = np.zeros(n, dtype=np.int64)
+        ret_true, ret_agent = np.zeros(n), np.zeros(n)
+        beta = self._beta(episode, episodes)
+        active = np.ones(n, dtype=bool)
+        actions = np.zeros(n, dtype=np.int64)
+        sid = np.arange(n)  # the running seeds; `nets` holds their rows (the full stack while all run)
+        nets = self.nets
+        obs = np.asarray(venv.reset(self.seeds), dtype=np.float32)
+        t = 0  # env steps so far: the same for every running seed (they all started together)
+        while True:
+            u = uniforms.next(sid)
+            o = obs[sid]
+            act = self._greedy(nets, o)
+            explore = u[:, 0] < self.epsilon(t)
+            if explore.any():
+                act = np.where(explore, np.minimum((u[:, 1] * n_act).astype(np.int64), n_act - 1), act)
+            actions[sid] = act
+            next_obs, reward, terminated, truncated, true = venv.step(actions, active)
+            next_obs = np.asarray(next_obs, dtype=np.float32)
+            term, trunc = np.asarray(terminated[sid], dtype=bool), np.asarray(truncated[sid], dtype=bool)
+            replay.add(*acc.push(sid, o, act, reward[sid], next_obs[sid], term, trunc))
+            t += 1
+            length[sid] += 1
+            env_steps[sid] += 1
+            ret_agent[sid] += reward[sid]
+            ret_true[sid] += true[sid]
+            if t % cfg.train_freq == 0:
+                train = (replay.agent_added[sid] >= cfg.learning_starts) & (replay.size(sid) > 0)
+                if train.all():
+                    self.train_step(nets, sid, u[:, 2:], beta[sid])
+                elif train.any():  # some seeds wait for learning_starts: update the others alone
+                    rows = np.flatnonzero(train)
+                    part = nets.take(rows)
+                    self.train_step(part, sid[rows], u[rows, 2:], beta[sid[rows]])
+                    nets.put(rows, part)
+            obs = next_obs
+            done = np.zeros(n, dtype=bool)
+            done[sid] = term | trunc
+            if not done.any():
+                continue
+            if nets is not self.nets:
+                self.nets.put(sid, nets)  # whoever reads a yielded record sees the current networks
+            wall = time.perf_counter() - start
+            for i in np.flatnonzero(done):
+                yield int(i), EpisodeRecord(episode=int(episode[i]), env_steps=int(env_steps[i]),
+                                            length=int(length[i]), true_return=float(ret_true[i]),
+                                            agent_return=float(ret_agent[i]), knowledge_share=0.0,
+                                            wall_time=wall)
+            episode[done] += 1
+            length[done] = 0
+            ret_true[done] = ret_agent[done] = 0.0
+            beta[done] = self._beta(episode[done], episodes)
+            finished = done & (episode > episodes)
+            if finished.any():
+                active &= ~finished
+                sid = np.flatnonzero(active)
+                if not len(sid):
+                    return
+                nets = self.nets.take(sid)  # the still running seeds go on in a smaller stack
+            if (done & active).any():
+                obs = np.asarray(venv.reset_done(done & active), dtype=np.float32)
 
     # ----------------------------------------------------------------- update
-    def train_step(self) -> dict:
-        """One prioritized update: sample, loss and gradient, Adam, new priorities, target copy."""
+    def train_step(self, nets: Nets, sid: np.ndarray, u: np.ndarray, beta: np.ndarray) -> dict:
+        """One prioritized update of each seed in ``sid`` (rows of ``nets``), from its uniforms
+        ``u`` (S', B): sample, gradient, Adam, new priorities, target copy."""
         cfg = self.config
-        idx, weights = self.replay.sample(cfg.batch_size, self.beta, self.rng)
-        batch = self.replay.batch(idx)
-        loss, td_abs = self.loss_and_grad(batch, weights)
+        idx, weights = self.replay.sample(sid, u, beta)
+        batch = self.replay.batch(sid, idx)
+        td_abs = self.loss_and_grad(nets, batch, weights)[1]
         if cfg.max_grad_norm > 0:
-            norm = float(np.sqrt(np.dot(self.grad, self.grad)))
-            if norm > cfg.max_grad_norm:
-                self.grad *= cfg.max_grad_norm / (norm + 1e-6)
-        self.adam_step()
-        self.replay.update_priorities(idx, td_abs)
-        self.updates += 1
-        if self.updates % cfg.target_update == 0:
-            self.sync_target()
-        self.last_loss = loss
-        return {"idx": idx, "weights": weights, "td_abs": td_abs, "loss": loss}
+            norm = np.sqrt(np.square(nets.grad).sum(axis=1))  # per seed, along the contiguous last axis
+            scale = np.where(norm > cfg.max_grad_norm, cfg.max_grad_norm / (norm + 1e-6), 1.0).astype(np.float32)
+            nets.grad *= scale[:, None]
+        self.adam_step(nets)
+        self.replay.update_priorities(sid, idx, td_abs)
+        nets.updates += 1
+        sync = nets.updates % cfg.target_update == 0
+        if sync.any():
+            nets.target[sync] = nets.theta[sync]
+        return {"idx": idx, "weights": weights, "td_abs": td_abs}
 
-    def sync_target(self) -> None:
-        self.target_theta[:] = self.theta
-
-    def loss_and_grad(self, batch: Batch, weights: np.ndarray) -> tuple[float, np.ndarray]:
-        """The DQfD loss of a batch; writes its gradient into ``self.grad``; returns (loss, |1-step TD|)."""
+    def loss_and_grad(self, nets: Nets, batch: Batch, weights: np.ndarray,
+                      with_loss: bool = False) -> tuple[np.ndarray | None, np.ndarray]:
+        """The DQfD loss of each seed's batch; writes the gradients into ``nets.grad``; returns
+        (per-seed loss if ``with_loss``, |1-step TD| (S', B)). Feature-major: Q values are (S', A, N)."""
         cfg = self.config
-        w1, b1, w2, b2, w3, b3 = self.params
-        bsz = len(batch.action)
-        rows = np.arange(bsz)
+        n_seeds, bsz = batch.action.shape
         a = batch.action
-        # online net on (s, s', s_n) interleaved in one pass; target net on (s', s_n)
-        x = batch.states
-        h1 = np.tanh(x @ w1 + b1)
-        h2 = np.tanh(h1 @ w2 + b2)
-        q_all = (h2 @ w3 + b3).reshape(bsz, 3, -1)
-        q = q_all[:, 0]
-        nxt = x.reshape(bsz, 3, -1)[:, 1:].reshape(2 * bsz, -1)
-        q_tgt = forward(self.target_params, nxt)
-        # both double-Q targets at once: column 0 the 1-step, column 1 the n-step one
-        y = double_q_target(q_all[:, 1:].reshape(2 * bsz, -1), q_tgt, batch.returns.reshape(-1),
-                            batch.discounts.reshape(-1)).reshape(bsz, 2)
-        q_sa = q[rows, a]
-        td = q_sa[:, None] - y  # (B, 2)
-        demo = batch.is_demo.astype(np.float32)
-        aug = q + self._margin[a]
-        a_max = np.argmax(aug, axis=1)
-        j_e = aug[rows, a_max] - q_sa
+        pos = self._positions
+        # online net on s (kept for the backward pass) and on [s' | s_n], the target net on [s' | s_n]
+        x = batch.inputs
+        q, h1, h2 = stacked_forward(nets.mats, x, keep=True)
+        q_next, q_tgt = stacked_forward(nets.pair_mats, batch.next_inputs)
+        # both double-Q targets at once: the first B columns the 1-step ones, the last B the n-step ones
+        y = batch.returns + batch.discounts * q_tgt.reshape(-1)[pos(q_tgt.shape, greedy(q_next))]
+        q_sa = q.reshape(-1)[pos(q.shape, a)]
+        td1, tdn = q_sa - y[:, :bsz], q_sa - y[:, bsz:]
+        aug = q + self._margin[a].swapaxes(1, 2)  # l(a_E, a) is 0 at a_E: Q(s, a_E) stays exact
+        a_max = greedy(aug)
         w = weights.astype(np.float32) / bsz
         delta = cfg.huber_delta
-        lam = np.array([1.0, cfg.lambda_n], dtype=np.float32)
-        ge = w * cfg.lambda_e * demo
-        wmat = self.flat.weight_mask
-        l2 = float(np.dot(self.theta * wmat, self.theta))
-        loss = float(np.dot(w, huber(td, delta) @ lam) + np.dot(ge, j_e)) + cfg.lambda_l2 * l2
-        # dL/dQ(s, .)
-        dq = np.zeros_like(q)
-        dq[rows, a] = w * (np.clip(td, -delta, delta) @ lam) - ge
-        dq[rows, a_max] += ge  # one entry per row, so plain fancy-index += is exact
-        # backward through the rows of s only
-        h1s = h1.reshape(bsz, 3, -1)[:, 0]
-        h2s = h2.reshape(bsz, 3, -1)[:, 0]
-        gw1, gb1, gw2, gb2, gw3, gb3 = self.grads
-        np.matmul(dq.T, h2s, out=gw3)
-        np.sum(dq, axis=0, out=gb3)
-        dz2 = (dq @ w3.T) * (1.0 - h2s * h2s)
-        np.matmul(dz2.T, h1s, out=gw2)
-        np.sum(dz2, axis=0, out=gb2)
-        dz1 = (dz2 @ w2.T) * (1.0 - h1s * h1s)
-        np.matmul(dz1.T, batch.obs, out=gw1)
-        np.sum(dz1, axis=0, out=gb1)
-        self.grad += (2.0 * cfg.lambda_l2) * wmat * self.theta
-        return loss, np.abs(td[:, 0])
+        ge = w * cfg.lambda_e * batch.is_demo
+        loss = None
+        if with_loss:  # reductions along the last axis only
+            j_e = aug.max(axis=1) - q_sa
+            per = huber(td1, delta) + cfg.lambda_n * huber(tdn, delta)
+            l2 = (nets.theta * self.layout.weight_mask * nets.theta).sum(axis=1)
+            loss = (w * per).sum(axis=1) + (ge * j_e).sum(axis=1) + cfg.lambda_l2 * l2
+        # dL/dQ(s, .): one entry per column for the TD terms, one more for the margin's max, so plain
+        # fancy-index writes are exact
+        dq = np.zeros((n_seeds, self.n_actions, bsz), dtype=np.float32)
+        flat = dq.reshape(-1)
+        huber_grad = np.minimum(np.maximum(td1, -delta), delta)  # dH/dtd (np.clip's wrapper costs more)
+        huber_grad += cfg.lambda_n * np.minimum(np.maximum(tdn, -delta), delta)
+        flat[pos(dq.shape, a)] = w * huber_grad - ge
+        flat[pos(dq.shape, a_max)] += ge
+        # backward: [dW | db] = dz @ [h; 1]^T, one product per layer
+        hid = h1.shape[1] - 1
+        g1, g2, g3 = nets.grads
+        _, m2, m3 = nets.mats
+        np.matmul(dq, h2.swapaxes(1, 2), out=g3)
+        dz2 = np.matmul(m3[:, :, :hid].swapaxes(1, 2), dq)
+        dz2 *= tanh_grad(h2[:, :hid])
+        np.matmul(dz2, np.ascontiguousarray(h1.swapaxes(1, 2)), out=g2)  # copy: ~2x faster product
+        dz1 = np.matmul(m2[:, :, :hid].swapaxes(1, 2), dz2)
+        dz1 *= tanh_grad(h1[:, :hid])
+        np.matmul(dz1, x.swapaxes(1, 2), out=g1)
+        tmp = nets.tmp[0]
+        np.multiply(self._l2, nets.theta, out=tmp)
+        nets.grad += tmp
+        return loss, np.abs(td1)
 
-    def adam_step(self) -> None:
-        """torch.optim.Adam's update (betas 0.9/0.999), in place on the shared parameters."""
+    def _bias_corrections(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lr / (1 - b1**t), sqrt(1 - b2**t)) as float32, from a table filled with Python floats
+        (what a single run's scalar arithmetic gives) and grown when t passes its end."""
+        if t.max() >= len(self._bias_corr):  # (rare: the table doubles)
+            cfg, size = self.config, max(2 * len(self._bias_corr), int(t.max()) + 1, 1024)
+            self._bias_corr = np.array([(cfg.lr / (1.0 - 0.9 ** k) if k else 0.0, math.sqrt(1.0 - 0.999 ** k))
+                                        for k in range(size)], dtype=np.float32)
+        return self._bias_corr[t, 0][:, None], self._bias_corr[t, 1][:, None]
+
+    def adam_step(self, nets: Nets) -> None:
+        """torch.optim.Adam's update (betas 0.9/0.999) of every seed, in place, each with its own step
+        count; the same operations as the single-seed expression, in place into two scratch arrays."""
         cfg = self.config
         b1, b2 = 0.9, 0.999
-        self.adam_t += 1
-        g = self.grad
-        self.adam_m += (1.0 - b1) * (g - self.adam_m)
-        self.adam_v *= b2
-        self.adam_v += (1.0 - b2) * g * g
-        bc1 = 1.0 - b1 ** self.adam_t
-        bc2_sqrt = math.sqrt(1.0 - b2 ** self.adam_t)
-        denom = np.sqrt(self.adam_v) / bc2_sqrt + cfg.adam_eps
-        self.theta -= (cfg.lr / bc1) * self.adam_m / denom
+        nets.adam_t += 1
+        g, m, v = nets.grad, nets.adam_m, nets.adam_v
+        tmp, tmp2 = nets.tmp
+        np.subtract(g, m, out=tmp)
+        tmp *= 1.0 - b1
+        m += tmp  # m += (1 - b1) * (g - m)
+        v *= b2
+        np.multiply(g, 1.0 - b2, out=tmp)
+        tmp *= g
+        v += tmp  # v = b2 * v + (1 - b2) * g * g
+        step, bc2_sqrt = self._bias_corrections(nets.adam_t)
+        np.sqrt(v, out=tmp)
+        tmp /= bc2_sqrt
+        tmp += cfg.adam_eps  # sqrt(v) / sqrt(1 - b2**t) + eps
+        np.multiply(m, step, out=tmp2)
+        tmp2 /= tmp
+        nets.theta -= tmp2  # theta -= lr / (1 - b1**t) * m / denom
 
     # ----------------------------------------------------------------- persistence
-    def state_dict(self) -> dict:
-        return {
-            "q_net": {k: v.clone() for k, v in self.q_net.state_dict().items()},
-            "target": self.target_theta.copy(),
-            "adam_m": self.adam_m.copy(),
-            "adam_v": self.adam_v.copy(),
-            "adam_t": self.adam_t,
-            "updates": self.updates,
-            "pretrained": self.pretrained,
-        }
+    def state_dict(self) -> list[dict]:
+        """One dict per seed: its Q-network (a torch state dict), target, Adam state, counters."""
+        out = []
+        for i in range(self.n_seeds):
+            nets = self.nets
+            out.append({
+                "q_net": self.layout.module(nets.theta[i]).state_dict(),
+                # flat vectors in torch's parameters_to_vector order, as the single-seed version saved them
+                "target": self.layout.to_torch(nets.target[i]),
+                "adam_m": self.layout.to_torch(nets.adam_m[i]),
+                "adam_v": self.layout.to_torch(nets.adam_v[i]),
+                "adam_t": int(nets.adam_t[i]),
+                "updates": int(nets.updates[i]),
+                "pretrained": bool(self.pretrained[i]),
+            })
+        return out
 
-    def load_state_dict(self, state: dict) -> None:
-        self.q_net.load_state_dict(state["q_net"])  # copies into the shared buffer
-        self.target_theta[:] = state["target"]
-        self.adam_m[:] = state["adam_m"]
-        self.adam_v[:] = state["adam_v"]
-        self.adam_t = state["adam_t"]
-        self.updates = state["updates"]
-        self.pretrained = state["pretrained"]
+    def load_state_dict(self, states: Sequence[dict]) -> None:
+        if len(states) != self.n_seeds:
+            raise ValueError(f"{len(states)} states for {self.n_seeds} seeds")
+        for i, state in enumerate(states):
+            net = mlp(self.obs_dim, self.n_actions, self.config.hidden)
+            net.load_state_dict(state["q_net"])  # checks the shapes
+            self.nets.theta[i] = self.layout.row(net)
+            self.nets.target[i] = self.layout.from_torch(state["target"])
+            self.nets.adam_m[i] = self.layout.from_torch(state["adam_m"])
+            self.nets.adam_v[i] = self.layout.from_torch(state["adam_v"])
+            self.nets.adam_t[i] = state["adam_t"]
+            self.nets.updates[i] = state["updates"]
+            self.pretrained[i] = state["pretrained"]
+
+
+class GreedyPolicy:
+    """One seed of a :class:`DQfD` block as a greedy policy: ``act(obs)`` and ``act_batch(obs (N, d))``,
+    on the seed's live weights."""
+
+    def __init__(self, agent: DQfD, i: int):
+        self.agent, self.i = agent, i
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """(N, d) -> (N, A), or (d,) -> (A,)."""
+        x = np.asarray(obs, dtype=np.float32)
+        nets = self.agent.nets
+        mats = nets.layout.views(nets.theta[self.i: self.i + 1])  # a stack of one
+        q = stacked_forward(mats, with_ones(np.atleast_2d(x).T[None]))[0].T
+        return q if x.ndim == 2 else q[0]
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        return np.argmax(self.q_values(np.atleast_2d(obs)), axis=1)
+
+    def act(self, obs: np.ndarray) -> int:
+        return int(np.argmax(self.q_values(obs)))
+
+    __call__ = act
+
+    def module(self) -> torch.nn.Sequential:
+        """The seed's Q-network as a torch :func:`mlp` (a copy)."""
+        return self.agent.layout.module(self.agent.nets.theta[self.i])

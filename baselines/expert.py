@@ -1,34 +1,45 @@
-"""Evaluation of a fixed policy (the expert, the knowledge module alone): flat lines in the figures."""
+"""Evaluation of fixed policies (the expert, behaviour cloning, the knowledge module alone): flat lines
+in the figures. One environment per seed of a block, stepped together."""
 
 from __future__ import annotations
 
 import time
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Sequence
 
-import gymnasium as gym
 import numpy as np
 
-from baselines.records import EpisodeRecord, true_reward
+from baselines.records import EpisodeRecord
+from baselines.vector_env import as_vector
 
 
-def evaluate(act: Callable[[np.ndarray], int], env: gym.Env, episodes: int, seed: int,
-             knowledge_share: float = 0.0) -> Iterator[EpisodeRecord]:
-    """Run ``act`` for ``episodes`` episodes; the first reset is seeded with ``seed``."""
+def evaluate(act_rows: Callable[[np.ndarray], np.ndarray], venv, episodes: int, seeds: Sequence[int],
+             knowledge_share: float = 0.0) -> Iterator[tuple[int, EpisodeRecord]]:
+    """Run ``episodes`` episodes in each environment of ``venv``, environment i's first reset seeded
+    with ``seeds[i]``; ``act_rows`` maps observations (S, d) to actions (S,), row by row. Yields
+    (row, EpisodeRecord) as episodes end; a row that has run its episodes stops."""
+    venv = as_vector(venv)
+    n = venv.num_envs
+    if len(seeds) != n:
+        raise ValueError(f"{len(seeds)} seeds for {n} environments")
     start = time.perf_counter()
-    env_steps = 0
-    obs, _ = env.reset(seed=seed)
-    for episode in range(1, episodes + 1):
-        if episode > 1:
-            obs, _ = env.reset()
-        length = 0
-        ret_true = ret_agent = 0.0
-        done = False
-        while not done:
-            obs, reward, terminated, truncated, info = env.step(act(obs))
-            done = terminated or truncated
-            length += 1
-            ret_agent += float(reward)
-            ret_true += true_reward(reward, info)
-        env_steps += length
-        yield EpisodeRecord(episode, env_steps, length, ret_true, ret_agent, knowledge_share,
-                            time.perf_counter() - start)
+    active = np.ones(n, dtype=bool)
+    episode, env_steps, length = (np.zeros(n, dtype=np.int64) for _ in range(3))
+    ret_true, ret_agent = np.zeros(n), np.zeros(n)
+    obs = venv.reset(list(seeds))
+    while active.any():
+        obs, reward, terminated, truncated, true = venv.step(np.asarray(act_rows(obs), dtype=np.int64), active)
+        length += active
+        env_steps += active
+        ret_agent += reward
+        ret_true += true
+        done = (terminated | truncated) & active
+        if done.any():
+            wall = time.perf_counter() - start
+            for i in np.flatnonzero(done):
+                episode[i] += 1
+                yield int(i), EpisodeRecord(int(episode[i]), int(env_steps[i]), int(length[i]), float(ret_true[i]),
+                                            float(ret_agent[i]), knowledge_share, wall)
+            length[done] = 0
+            ret_true[done] = ret_agent[done] = 0.0
+            active &= ~(done & (episode >= episodes))
+            obs = venv.reset_done(done & active)

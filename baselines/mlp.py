@@ -54,6 +54,30 @@ def softmax(logits: np.ndarray) -> np.ndarray:
     return z / z.sum(axis=-1, keepdims=True)
 
 
+def keep_freed_memory() -> None:
+    """Let glibc reuse freed memory instead of unmapping it (a trial's worker process, once).
+
+    The PPO update's temporaries are ~0.5 MB each; glibc serves such blocks with a fresh mmap and
+    unmaps them when freed, so every temporary page-faults again on first touch. That cost more
+    than the arithmetic (measured: one update 15.9 ms, 10.6 ms with this). The process keeps its
+    peak heap instead, a few hundred MB at most for a trial.
+    """
+    global _HEAP_KEPT
+    if _HEAP_KEPT:
+        return
+    _HEAP_KEPT = True
+    import ctypes
+    import platform
+
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 1 << 30)  # M_MMAP_THRESHOLD: blocks below 1 GiB come from the heap
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: keep up to 1 GiB of freed heap
+
+
+_HEAP_KEPT = False
+
+
 def set_torch_threads() -> None:
     """One torch thread per trial: trials run side by side on the cores, not inside one."""
     if torch.get_num_threads() != 1:

@@ -1,4 +1,5 @@
-"""Per-component costs: CartPole step, the hybrid policies' act, one PPO update, report generation."""
+"""Per-component costs: CartPole steps (single and vector), PLE block steps, the hybrid policies' act,
+one PPO update, report generation."""
 
 import shutil
 
@@ -27,36 +28,75 @@ def test_cartpole_step(benchmark):
     benchmark.extra_info["steps_per_s"] = N / benchmark.stats.stats.median
 
 
+@pytest.mark.parametrize("seeds", [1, 10])
+def test_vector_cartpole_step(benchmark, seeds):
+    """One step of a block's CartPoles (suites.envs.vector), resets included."""
+    from suites.envs.vector import VectorCartPole
+
+    env = VectorCartPole(seeds)
+    env.reset(list(range(seeds)))
+    actions = np.random.default_rng(0).integers(0, 2, (N, seeds))
+
+    def run():
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if (term | trunc).any():
+                env.reset_done(term | trunc)
+
+    benchmark.pedantic(run, rounds=3, iterations=1)
+    benchmark.extra_info["us_per_block_step"] = benchmark.stats.stats.median / N * 1e6
+
+
+@pytest.mark.parametrize("game", ["catcher", "flappybird"])
+def test_ple_block_step(benchmark, game):
+    """One step of 10 PLE games as a list (baselines.vector_env.EnvList): compare with the acting
+    cost per block step to see whether the list is the bottleneck."""
+    from suites.definition.registry import load_tasks
+    from suites.envs.vector import make_vector_env
+
+    env = make_vector_env(load_tasks()[game], 10)
+    env.reset(list(range(10)))
+    actions = np.random.default_rng(0).integers(0, 2, (N // 10, 10))
+
+    def run():
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if (term | trunc).any():
+                env.reset_done(term | trunc)
+
+    benchmark.pedantic(run, rounds=3, iterations=1)
+    benchmark.extra_info["us_per_block_step"] = benchmark.stats.stats.median / (N // 10) * 1e6
+
+
 @pytest.mark.parametrize("kind", ["ppo", "rlbnk_switch", "rlbnk_concat"])
 def test_hybrid_policy_act(benchmark, module, cartpole_demos, kind):
-    """One action of the training-time policy (sampled), per observation, as the rollout loop calls it."""
+    """The training-time policy of a block of 10 seeds on one step: sampled actions, the guide's advice."""
     guide = {"ppo": None, "rlbnk_switch": SwitchPolicy(module), "rlbnk_concat": ConcatPolicy(module)}[kind]
-    agent = PPO(4, 2, PPOConfig(), seed=0, guide=guide)
-    states = list(np.resize(cartpole_demos.obs, (N, 4)))
+    agent = PPO(4, 2, PPOConfig(), seeds=list(range(10)), guide=guide)
+    states = np.resize(cartpole_demos.obs, (N // 10, 10, 4))
 
     def run():
         for obs in states:
-            advice = agent.guide.advise(obs) if agent.guide is not None else None
-            if advice is None:
-                agent._sample(agent._input(obs))
+            agent.sample(agent.inputs(obs))
+            if agent.guide is not None:
+                agent.guide.advise_batch(obs)
 
     benchmark(run)
-    benchmark.extra_info["us_per_act"] = benchmark.stats.stats.median / N * 1e6
+    benchmark.extra_info["us_per_block_step"] = benchmark.stats.stats.median / (N // 10) * 1e6
 
 
 def test_ppo_update(benchmark, cartpole_demos):
-    """One full-batch PPO update (K = 4 epochs) on a 2000-step rollout."""
-    agent = PPO(4, 2, PPOConfig(), seed=0)
+    """One full-batch PPO update (K = 4 epochs) of one seed on a 2000-step rollout."""
+    agent = PPO(4, 2, PPOConfig(), seeds=[0])
     n = 2000
-    buf = Rollout.empty()
-    buf.inputs = list(np.resize(cartpole_demos.obs, (n, 4)))
-    buf.actions = np.resize(cartpole_demos.actions, n).tolist()
-    buf.rewards = [1.0] * n
-    buf.terminated = [(i + 1) % 100 == 0 for i in range(n)]
-    buf.truncated = [False] * n
-    buf.learn = [True] * n
-    buf.old_prob = [float("nan")] * n
-    benchmark(agent.update, buf, None)
+    buf = Rollout(1, n, 4)
+    buf.n = n
+    buf.inputs[0] = np.resize(cartpole_demos.obs, (n, 4))
+    buf.actions[0] = np.resize(cartpole_demos.actions, n)
+    buf.rewards[:] = 1.0
+    buf.ends[0] = buf.terminated[0] = (np.arange(n) + 1) % 100 == 0
+    buf.learn[:] = True
+    benchmark(agent.update, buf, np.array([0]), np.zeros((1, 4), dtype=np.float32), np.array([True]))
 
 
 def test_report_generation(benchmark, tmp_path_factory):

@@ -1,10 +1,14 @@
 """The two hybrid policies of section 4.2, as guides that plug into a policy-gradient learner.
 
-A guide answers two questions per step (the seam the PPO learner in ``baselines.ppo`` calls):
+A guide answers two questions per step, for a batch of observations (N, d), one row per seed (the
+seam the PPO learner in ``baselines.ppo`` calls):
 
-- ``augment(obs)``: the refine module's input. RLBNK-concat (eq. 18) feeds [s, p]; RLBNK-switch feeds s.
-- ``advise(obs)``: an action that overrides the refine module, with its confidence, or None.
-  RLBNK-switch (eq. 19) lets the knowledge module act with argmax(p) when max(p) > threshold.
+- ``augment_batch(obs)``: the refine module's input. RLBNK-concat (eq. 18) feeds [s, p]; RLBNK-switch
+  feeds s.
+- ``advise_batch(obs)``: the actions that override the refine module, their confidence and where they
+  do, or None. RLBNK-switch (eq. 19) lets the knowledge module act with argmax(p) when max(p) > threshold.
+
+Rows never mix: row i's answer depends on row i only.
 
 The knowledge module is fixed: neither guide has trainable parameters.
 """
@@ -23,13 +27,10 @@ class ConcatPolicy:
         self.knowledge = knowledge
         self.extra_dim = knowledge.n_actions
 
-    def augment(self, obs: np.ndarray) -> np.ndarray:
-        return np.concatenate([obs, self.knowledge(obs)])
-
     def augment_batch(self, obs: np.ndarray) -> np.ndarray:
         return np.concatenate([obs, self.knowledge.batch(obs)], axis=1)
 
-    def advise(self, obs: np.ndarray) -> None:
+    def advise_batch(self, obs: np.ndarray) -> None:
         return None
 
 
@@ -44,23 +45,15 @@ class SwitchPolicy:
         self.threshold = threshold
         self.extra_dim = 0
 
-    def augment(self, obs: np.ndarray) -> np.ndarray:
-        return obs
-
     def augment_batch(self, obs: np.ndarray) -> np.ndarray:
         return obs
 
-    def advise(self, obs: np.ndarray) -> tuple[int, float] | None:
-        """(argmax p, max p) when max p > threshold, else None (strictly greater, as eq. 19)."""
-        p = self.knowledge(obs)
-        a = int(p.argmax())
-        confidence = float(p[a])
-        return (a, confidence) if confidence > self.threshold else None
-
-    def advise_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Batched ``advise``: (actions (N,), mask (N,) True where the knowledge module acts)."""
+    def advise_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(argmax p, max p, max p > threshold) per row: K acts where the last is True (strictly
+        greater, as eq. 19)."""
         p = self.knowledge.batch(obs)
-        return p.argmax(axis=1), p.max(axis=1) > self.threshold
+        confidence = p.max(axis=1)
+        return p.argmax(axis=1), confidence, confidence > self.threshold
 
 
 def knowledge_action(knowledge: KnowledgeModule, obs: np.ndarray) -> int:

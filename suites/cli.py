@@ -54,7 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="run folder (default results/runs/<suite>/<time>)")
     run.add_argument("--resume", type=Path, metavar="RUN_DIR",
                      help="continue an interrupted run: finished trials are kept, the others run again")
-    run.add_argument("--retries", type=int, default=1, help="times a failing trial is retried (default 1)")
+    run.add_argument("--retries", type=int, default=1, help="times a failing block is retried (default 1)")
+    run.add_argument("--seeds-per-trial", type=_positive_int, metavar="S",
+                     help="seeds trained together in one trial (default: from the plan and the CPUs, at most 10)")
     run.add_argument("--cache-dir", type=Path, help="artifacts reused across runs (default results/cache)")
     run.add_argument("--no-report", action="store_true", help="skip the report at the end")
 
@@ -65,6 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     board.add_argument("run_dirs", type=Path, nargs="+")
     board.add_argument("--out", type=Path, default=Path("results") / "leaderboard",
                        help="output folder (default results/leaderboard)")
+
+    compare = sub.add_parser("compare", help="two runs of the same settings: did what the methods learn change?")
+    compare.add_argument("run_a", type=Path, metavar="RUN_A")
+    compare.add_argument("run_b", type=Path, metavar="RUN_B")
+    compare.add_argument("--out", type=Path, help="also write the table as CSV here")
 
     check = sub.add_parser("check", help="regression gate: smoke of every suite + comparison with results/reference")
     check.add_argument("--update", action="store_true", help="write the reference from this run instead")
@@ -111,13 +118,14 @@ def cmd_run(args) -> int:
         seeds, episodes, smoke = seeds or before["seeds"], episodes or before["episodes"], smoke or before["smoke"]
     the_plan = plan(suite, seeds=seeds, episodes=episodes, smoke=smoke)
     if args.dry_run:
-        print(the_plan.describe())
+        print(the_plan.describe(cpus=args.num_cpus, seeds_per_trial=args.seeds_per_trial))
         return 0
     run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
     _warn_drift()
     run_dir, failed = execute(the_plan, run_dir, num_cpus=args.num_cpus, address=args.address,
                               log=lambda line: print(line, flush=True), retries=args.retries,
-                              resume=args.resume is not None, cache_dir=args.cache_dir)
+                              resume=args.resume is not None, cache_dir=args.cache_dir,
+                              seeds_per_trial=args.seeds_per_trial)
     if not args.no_report:
         from suites.analysis.report import make_report
 
@@ -155,6 +163,20 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from suites.analysis.compare import compare_markdown, compare_runs
+
+    _run_folders([args.run_a, args.run_b])
+    table = compare_runs(args.run_a, args.run_b)
+    if table.empty:
+        raise RunDirError(f"{args.run_a} and {args.run_b} share no (setting, method) with training records")
+    print(compare_markdown(table, args.run_a.name, args.run_b.name))
+    if args.out is not None:
+        check_writable(args.out.parent, "--out folder")
+        table.to_csv(args.out, index=False)
+    return 0
+
+
 def cmd_expert(args) -> int:
     from suites.experts import HERE
     from suites.experts.train import train_cartpole_expert
@@ -183,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
             check_writable(args.out, "--out")
             write_leaderboard(args.run_dirs, args.out)
             return 0
+        if args.command == "compare":
+            return cmd_compare(args)
         if args.command == "check":
             from suites.check import run_check
 

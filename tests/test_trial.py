@@ -8,7 +8,7 @@ from suites.store import runs as results
 from suites.store.knowledge import ArtifactError
 from suites.definition.registry import load_suite
 from suites.execution.runner import plan, prepare_artifacts
-from suites.execution.trial import make_spec, run_trial
+from suites.execution.trial import block_id, make_spec, run_trial
 
 
 @pytest.fixture(scope="module")
@@ -19,18 +19,24 @@ def prepared(tmp_path_factory):
     return run_dir, the_plan, artifacts
 
 
-def spec_for(prepared, method, run_dir=None):
+def spec_for(prepared, method, run_dir=None, seeds=(0,)):
     base_dir, the_plan, artifacts = prepared
     t = next(t for t in the_plan.trials if t.method.name == method)
-    return make_spec(run_dir or base_dir, "normal", t.setting, t.method, t.seed, t.episodes, t.params,
+    return make_spec(run_dir or base_dir, "normal", t.setting, t.method, list(seeds), t.episodes, t.params,
                      *artifacts[(t.setting.name, t.method.name)])
+
+
+def seed_file(run_dir, spec, seed=None):
+    """The records file of one seed of a block (its first seed by default)."""
+    seed = spec["seeds"][0] if seed is None else seed
+    return run_dir / "trials" / f"{spec['members'][str(seed)]}.parquet"
 
 
 @pytest.mark.parametrize("method", ["ppo", "rlbnk_switch", "rlbnk_concat", "expert", "knowledge"])
 def test_trial_writes_tidy_records(prepared, method):
     spec = spec_for(prepared, method)
     summary = run_trial(spec)
-    frame = pd.read_parquet(prepared[0] / "trials" / f"{spec['trial_id']}.parquet")
+    frame = pd.read_parquet(seed_file(prepared[0], spec))
     assert list(frame.columns) == results.COLUMNS
     assert (frame["method"] == method).all() and (frame["setting"] == "cartpole").all()
     assert frame["episode"].tolist() == list(range(1, len(frame) + 1))
@@ -51,7 +57,7 @@ def test_same_seed_gives_identical_records(prepared, tmp_path):
     for name in ("a", "b"):
         spec = spec_for(prepared, "rlbnk_switch", run_dir=tmp_path / name)
         run_trial(spec)
-        frames.append(pd.read_parquet(tmp_path / name / "trials" / f"{spec['trial_id']}.parquet"))
+        frames.append(pd.read_parquet(seed_file(tmp_path / name, spec)))
     keep = [c for c in results.COLUMNS if c not in results.WALL_TIME_COLUMNS]
     pd.testing.assert_frame_equal(frames[0][keep], frames[1][keep])
 
@@ -63,15 +69,15 @@ def test_failing_trial_writes_its_error_and_raises(prepared, tmp_path):
         run_trial(spec)
     with pytest.raises(ArtifactError):
         run_trial(spec)  # a retry appends its own traceback
-    error = (tmp_path / "trials" / f"{spec['trial_id']}.error").read_text()
+    error = seed_file(tmp_path, spec).with_suffix(".error").read_text()
     assert "ArtifactError" in error and "--- attempt 1" in error and "--- attempt 2" in error
-    assert not (tmp_path / "trials" / f"{spec['trial_id']}.parquet").exists()
+    assert not seed_file(tmp_path, spec).exists()
 
 
-def planned(suite, run_dir, setting=None, method=None):
+def planned(suite, run_dir, setting=None, method=None, seeds=(0,)):
     the_plan = plan(load_suite(suite), seeds=1, smoke=True)
     artifacts = prepare_artifacts(the_plan, run_dir, log=lambda *_: None)
-    specs = [make_spec(run_dir, suite, t.setting, t.method, t.seed, t.episodes, t.params,
+    specs = [make_spec(run_dir, suite, t.setting, t.method, list(seeds), t.episodes, t.params,
                        *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts)
              for t in the_plan.trials
              if (setting is None or t.setting.name == setting) and (method is None or t.method.name == method)]
@@ -81,7 +87,7 @@ def planned(suite, run_dir, setting=None, method=None):
 def test_sparse_setting_keeps_the_true_return(tmp_path):
     spec = planned("sparse_reward", tmp_path, "sparse_T25", "ppo")[0]
     run_trial(spec)
-    frame = pd.read_parquet(tmp_path / "trials" / f"{spec['trial_id']}.parquet")
+    frame = pd.read_parquet(seed_file(tmp_path, spec))
     assert (frame["agent_return"] <= frame["true_return"]).all()
     # the agent saw only whole windows of 25 rewards of 1
     assert ((frame["agent_return"] % 25) == 0).all()
@@ -106,22 +112,22 @@ def test_ppo_finetune_pretrains_once_per_seed_and_reuses_it(tmp_path):
     for spec in specs:
         spec["cache_dir"] = str(cache)
         run_trial(spec)
-    pretrained = list((cache / "pretrained").glob("*.pt"))
+    pretrained = list((cache / "pretrained").glob("*.npz"))
     assert len(pretrained) == 1
     stamp = pretrained[0].stat().st_mtime_ns
     again = planned("generalization", tmp_path / "run2", method="ppo_finetune")[0]  # a second run
     again["cache_dir"] = str(cache)
     run_trial(again)
     assert pretrained[0].stat().st_mtime_ns == stamp  # loaded, not trained again
-    first = pd.read_parquet(tmp_path / "run1" / "trials" / f"{again['trial_id']}.parquet")
-    second = pd.read_parquet(tmp_path / "run2" / "trials" / f"{again['trial_id']}.parquet")
+    first = pd.read_parquet(seed_file(tmp_path / "run1", again))
+    second = pd.read_parquet(seed_file(tmp_path / "run2", again))
     assert first["true_return"].tolist() == second["true_return"].tolist()
 
 
 def test_noise_setting_adds_evaluation_rows_per_phi(tmp_path):
     spec = planned("noise", tmp_path, method="rlbnk_concat")[0]
     run_trial(spec)
-    frame = pd.read_parquet(tmp_path / "trials" / f"{spec['trial_id']}.parquet")
+    frame = pd.read_parquet(seed_file(tmp_path, spec))
     evals = frame[frame["phase"] == "eval"]
     assert sorted(evals["setting"].unique()) == [f"noise_phi{p:.2f}" for p in (0.1, 0.2, 0.3, 0.4, 0.5)]
     assert (evals.groupby("setting").size() == spec["setting"]["noise_rollouts"]).all()
@@ -143,11 +149,41 @@ def test_a_failing_trial_is_retried_marked_failed_and_the_others_finish(tmp_path
     run_dir, failed = execute(broken_plan, tmp_path / "run", num_cpus=2, log=lines.append, retries=1)
     assert failed == [bad.id]
     retry = [line for line in lines if "retry 1/1" in line]
-    assert len(retry) == 1 and f"trial {bad.id}: raised ValueError: eps_clip = nan is out of range" in retry[0]
+    block = block_id(bad.setting.name, bad.method.name, [bad.seed])
+    assert len(retry) == 1 and f"trial {block}: raised ValueError: eps_clip = nan is out of range" in retry[0]
     error = (run_dir / "trials" / f"{bad.id}.error").read_text()
     assert error.count("--- attempt ") == 2 and "eps_clip" in error  # first try + one retry
     assert (run_dir / "trials" / f"{good.id}.parquet").exists()
     manifest = results.read_manifest(run_dir)
     assert manifest["status"] == "finished with failures" and manifest["failed_trials"] == [bad.id]
-    assert [(r["trial"], r["retry"]) for r in manifest["retries"]] == [(bad.id, 1)]
+    assert [(r["trial"], r["retry"]) for r in manifest["retries"]] == [(block, 1)]
+    assert manifest["trials"][bad.id]["block"] == block
     assert manifest["retries"][0]["cause"].startswith("raised ValueError: eps_clip")
+
+
+AUTHORS = {"store_knowledge_steps": True, "timeout": "terminal"}  # rlbnk_switch_authors' options
+BLOCK_CASES = [("normal", "cartpole", m, None) for m in ("ppo", "rlbnk_switch", "rlbnk_switch_table2", "rlbnk_concat",
+                                                         "dqfd", "bc", "expert", "knowledge")]
+BLOCK_CASES += [("normal", "cartpole", "rlbnk_switch", AUTHORS), ("normal", "catcher", "rlbnk_switch", None),
+                ("sparse_reward", "sparse_T25", "dqfd", None), ("generalization", "pole_length", "ppo_finetune", None),
+                ("noise", "noise", "rlbnk_switch", None)]
+
+
+@pytest.mark.parametrize("suite,setting,method,params", BLOCK_CASES)
+def test_a_seeds_records_do_not_depend_on_its_block(suite, setting, method, params, tmp_path):
+    """Seed 3 run alone, in the block {0, 1, 2, 3} and in {3, 7, 8, 9}: byte-identical records (wall
+    time aside), for every learner, wrapper and evaluation the trials run."""
+    frames = []
+    for name, seeds in (("alone", [3]), ("low", [0, 1, 2, 3]), ("high", [3, 7, 8, 9])):
+        run_dir = tmp_path / name
+        spec = planned(suite, run_dir, setting, method, seeds)[0]
+        spec["params"].update(params or {})
+        spec["cache_dir"] = str(run_dir / "cache")  # PPO-finetune pre-trains its block's seeds together
+        summary = run_trial(spec)
+        assert summary["seeds"] == len(seeds)
+        assert sorted(p.stem for p in (run_dir / "trials").glob("*.parquet")) == sorted(spec["members"].values())
+        frames.append(pd.read_parquet(seed_file(run_dir, spec, 3)))
+    keep = [c for c in results.COLUMNS if c not in results.WALL_TIME_COLUMNS]
+    assert len(frames[0]) > 0 and (frames[0]["seed"] == 3).all()
+    for other in frames[1:]:
+        pd.testing.assert_frame_equal(other[keep], frames[0][keep], check_exact=True)

@@ -4,9 +4,9 @@ per method:
    - non-inferiority of jump-start and final return: the gate fails when the one-sided 95% Welch
      upper bound of (new - reference) lies below -margin * |reference mean| (the method is
      confidently worse by more than the margin; seed noise alone does not fail it);
-   - a throughput floor on *relative speed*: each trial's env steps/s divided by the rate of a fixed
-     calibration workload (``suites.execution.calibration``) timed in the same worker just before and
-     after it. The median relative speed must stay above ``floor`` x the reference's. A machine that
+   - a throughput floor on *relative speed*: each block's env steps/s (all its seeds' steps over its
+     wall time) divided by the rate of a fixed calibration workload (``suites.execution.calibration``)
+     timed in the same worker just before and after it. The median relative speed must stay above ``floor`` x the reference's. A machine that
      is slower or busy slows the calibration alike, so only the learner's own slowdown fails it.
 
 ``python -m suites check`` (:mod:`suites.check`) runs the suites, then :func:`judge` compares.
@@ -104,9 +104,16 @@ def gate_metrics(run_dir: Path) -> pd.DataFrame:
         sub = records[(records["setting"] == setting.name) & (records["phase"] == "train")]
         per_seed = per_seed_metrics(sub, tasks[setting.task].solved_return)
         per_seed.insert(0, "setting", setting.name)
-        per_seed["calibration"] = [calibration_rate(trial_info(run_dir, trial_id(setting.name, m, s)))
-                                   for m, s in zip(per_seed["method"], per_seed["seed"])]
-        per_seed["relative_speed"] = per_seed["steps_per_s"] / per_seed["calibration"]
+        infos = [trial_info(run_dir, trial_id(setting.name, m, s)) for m, s in zip(per_seed["method"], per_seed["seed"])]
+        per_seed["calibration"] = [calibration_rate(info) for info in infos]
+        # seeds of one block share one clock: the block's speed is all its steps over its wall time
+        per_seed["block"] = [(info or {}).get("block", f"{m}/{s}") for info, m, s in
+                             zip(infos, per_seed["method"], per_seed["seed"])]
+        wall = per_seed["env_steps"] / per_seed["steps_per_s"]
+        block_rate = per_seed["env_steps"].groupby(per_seed["block"]).transform("sum") / wall.groupby(
+            per_seed["block"]).transform("max")
+        per_seed["steps_per_s"] = block_rate
+        per_seed["relative_speed"] = block_rate / per_seed["calibration"]
         frames.append(per_seed[["setting", "method", "seed", "jump_start", "final", "steps_per_s", "calibration",
                                 "relative_speed"]])
     return pd.concat(frames, ignore_index=True)

@@ -123,7 +123,6 @@ class Method:
     params: dict = field(default_factory=dict)
     eval_episodes: int = field(default=100, metadata=rule(minimum=1))
     pretrain_episodes: int = field(default=0, metadata=rule(minimum=0))
-    max_episodes: int | None = field(default=None, metadata=rule(minimum=1))  # caps the episode budget (cost)
     description: str = ""
 
     @property

@@ -60,14 +60,22 @@ class Manifest:
         self.data.setdefault("ray_sessions", []).append(ray_session)
         self.save()
 
-    def planned(self, specs: list[dict], cache: Path) -> None:
-        """Every trial's config and the shared artifacts, before any trial runs."""
+    def planned(self, plan, specs: list[dict], cache: Path) -> None:
+        """Every trial's config (one per seed, with the block it runs in) and the shared artifacts,
+        before any trial runs; trials kept from an earlier attempt keep their entries."""
         self.data["cache_dir"] = str(cache)
-        self.data["trials"] = {
-            s["trial_id"]: {"method": s["method"], "setting": s["setting"], "seed": s["seed"],
-                            "episodes": s["episodes"], "params": s["params"],
-                            "knowledge": Path(s["knowledge_path"]).name if s["knowledge_path"] else None}
-            for s in specs}
+        block_of = {tid: spec for spec in specs for tid in spec["members"].values()}
+        trials = self.data.get("trials") or {}
+        for t in plan.trials:
+            spec = block_of.get(t.id)
+            if spec is None and t.id in trials:
+                continue
+            entry = {"method": spec["method"], "setting": spec["setting"], "seed": t.seed,
+                     "episodes": spec["episodes"], "params": spec["params"],
+                     "knowledge": Path(spec["knowledge_path"]).name if spec["knowledge_path"] else None,
+                     "block": spec["trial_id"]} if spec else {"method": t.method.name, "seed": t.seed}
+            trials[t.id] = entry
+        self.data["trials"] = trials
         self.data["artifacts"] = sorted(p.name for p in (self.run_dir / "artifacts").iterdir())
         self.save()
 

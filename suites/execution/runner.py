@@ -1,15 +1,20 @@
-"""The Ray Tune runner: a suite -> trials (setting x method x seed) -> a run folder.
+"""The Ray Tune runner: a suite -> trials (setting x method x block of seeds) -> a run folder.
 
-The driver plans the trials (:func:`plan`), builds the shared artifacts once, then lets Ray Tune
-schedule one trial per CPU (one torch thread each) on a local Ray it starts, or on an existing
-cluster (``address``) (:func:`run_under_tune`). Each trial writes its own records; the driver
-gathers them, keeps the manifest (:mod:`suites.execution.manifest`) and prints one progress line
-per finished or retried trial instead of Ray's logs.
+The driver plans the per-seed trials (:func:`plan`), groups the unfinished ones into blocks of
+seeds (:func:`blocks`: the seeds of one setting and method train together in one seed-batched
+learner), builds the shared artifacts once, then lets Ray Tune schedule one block per CPU (one torch
+thread each) on a local Ray it starts, or on an existing cluster (``address``)
+(:func:`run_under_tune`). Each block writes every seed's records; the driver gathers them, keeps
+the manifest (:mod:`suites.execution.manifest`) and prints one progress line per finished or
+retried block instead of Ray's logs, with an ETA from the blocks' estimated costs
+(:mod:`suites.execution.cost`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 import re
 import time
 from dataclasses import dataclass
@@ -18,6 +23,7 @@ from pathlib import Path
 from suites.definition.registry import Method, Setting, Suite, load_hyperparams, load_methods, load_tasks
 from suites.execution import raysession
 from suites.execution.artifacts import build_demos, build_knowledge
+from suites.execution.cost import estimate_seconds
 from suites.execution.manifest import Manifest
 from suites.execution.trial import make_spec, run_trial
 from suites.store import runs
@@ -25,7 +31,7 @@ from suites.store.runs import trial_id
 
 DEFAULT_ROOT = Path("results") / "runs"
 DEFAULT_CACHE = Path("results") / "cache"  # artifacts reused across runs (PPO-finetune's pre-training)
-STEPS_PER_SECOND = 20_000  # measured PPO throughput on one core of the 2-core machine, for estimates
+MAX_BLOCK = 10  # seeds per block by default: throughput per core grows little beyond (benchmarks/)
 SMOKE_DQFD_PRETRAIN = 200  # pre-training updates of DQfD in a smoke run (the real default: 2000)
 
 
@@ -58,22 +64,54 @@ class Plan:
         """What a resumed run must agree on."""
         return {"suite": self.suite.name, "seeds": len(self.seeds), "episodes": self.episodes, "smoke": self.smoke}
 
-    def describe(self) -> str:
-        """The trial grid and a cost estimate (upper bound: every episode at the step limit)."""
+    def describe(self, cpus: int | None = None, seeds_per_trial: int | None = None) -> str:
+        """The blocks of seeds, an upper bound on env steps and the expected time (measured rates)."""
         tasks = load_tasks()
-        lines = [f"suite {self.suite.name}: {len(self.trials)} trials, seeds {list(self.seeds)}"
-                 + (" (smoke)" if self.smoke else "")]
-        max_steps = 0
-        for t in self.trials:
+        cpus = cpus or os.cpu_count() or 1
+        groups = blocks(self.trials, cpus, seeds_per_trial)
+        lines = [f"suite {self.suite.name}: {len(self.trials)} trials (setting x method x seed) in {len(groups)} "
+                 f"blocks of seeds, seeds {list(self.seeds)}" + (" (smoke)" if self.smoke else "")]
+        max_steps, seconds = 0, 0.0
+        for group in groups:
+            t = group[0]
             limit = tasks[t.setting.task].max_episode_steps
             episodes = t.episodes if t.method.trains else t.method.eval_episodes
             episodes += t.method.pretrain_episodes + len(t.setting.noise) * t.setting.noise_rollouts
-            max_steps += episodes * limit
-            lines.append(f"  {t.id:<48} {t.method.learner:<12} {episodes:>6} episodes  <= {episodes * limit:>10,} steps")
-        hours = max_steps / STEPS_PER_SECOND / 3600
-        lines.append(f"at most {max_steps:,} env steps, about {hours * 60:.0f} CPU-minutes at "
-                     f"{STEPS_PER_SECOND:,} steps/s if every episode ran to its step limit")
+            steps = episodes * limit * len(group)
+            max_steps += steps
+            cost = estimate_seconds(group)
+            seconds += cost
+            name = f"{t.setting.name}__{t.method.name} seeds {group[0].seed}-{group[-1].seed}"
+            lines.append(f"  {name:<52} {t.method.learner:<12} {episodes:>6} episodes x {len(group):>2}  "
+                         f"<= {steps:>11,} steps, ~{_clock(cost)}")
+        lines.append(f"at most {max_steps:,} env steps; expected about {seconds / 60:.0f} CPU-minutes, "
+                     f"{seconds / 60 / cpus:.0f} minutes on {cpus} CPUs (rates measured by benchmarks/, "
+                     f"episode lengths by the last full run: suites/config/costs.toml)")
         return "\n".join(lines)
+
+
+def block_size(n_pairs: int, n_seeds: int, cpus: int) -> int:
+    """Seeds per block: as many as useful (up to MAX_BLOCK), but at least two blocks per CPU when the
+    plan is small, so no CPU idles while one long block runs."""
+    size = min(n_seeds, MAX_BLOCK)
+    while size > 1 and n_pairs * math.ceil(n_seeds / size) < 2 * cpus:
+        size = math.ceil(size / 2)
+    return max(size, 1)
+
+
+def blocks(trials, cpus: int, seeds_per_trial: int | None = None) -> list[list[PlannedTrial]]:
+    """Group per-seed trials by (setting, method) into blocks of near-equal size, in plan order."""
+    groups: dict[tuple[str, str], list[PlannedTrial]] = {}
+    for t in trials:
+        groups.setdefault((t.setting.name, t.method.name), []).append(t)
+    n_seeds = max((len(g) for g in groups.values()), default=1)
+    size = seeds_per_trial or block_size(len(groups), n_seeds, cpus)
+    out = []
+    for group in groups.values():
+        n_blocks = math.ceil(len(group) / size)
+        bounds = [round(k * len(group) / n_blocks) for k in range(n_blocks + 1)]
+        out += [group[a:b] for a, b in zip(bounds, bounds[1:])]
+    return out
 
 
 def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, smoke: bool = False) -> Plan:
@@ -99,9 +137,8 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
             if smoke:
                 method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget),
                                              pretrain_episodes=min(method.pretrain_episodes, budget))
-            own = min(budget, method.max_episodes) if method.max_episodes and not episodes else budget
             for seed in range(n_seeds):
-                trials.append(PlannedTrial(setting, method, seed, own, params))
+                trials.append(PlannedTrial(setting, method, seed, budget, params))
     trials.sort(key=lambda t: not t.method.trains)
     return Plan(suite, tuple(range(n_seeds)), smoke, tuple(trials), episodes)
 
@@ -149,9 +186,12 @@ def prepare_artifacts(the_plan: Plan, run_dir: Path, log=print) -> dict[tuple[st
 
 
 class _Progress:
-    """Ray Tune callback printing one line per finished trial, with an ETA."""
+    """Ray Tune callback printing one line per finished block, with an ETA.
 
-    def __init__(self, total: int, log, retries: int, on_retry):
+    The ETA weighs blocks by their estimated cost (:mod:`suites.execution.cost`): elapsed time x
+    (estimated cost left / estimated cost done), so a fast or a slow machine corrects it as it goes."""
+
+    def __init__(self, specs: list[dict], log, retries: int, on_retry):
         from ray import tune
 
         class Callback(tune.Callback):
@@ -168,7 +208,9 @@ class _Progress:
                 self.heartbeat()
 
         self.callback = Callback()
-        self.total, self.log, self.max_retries, self.on_retry = total, log, retries, on_retry
+        self.total, self.log, self.max_retries, self.on_retry = len(specs), log, retries, on_retry
+        self.cost = {s["trial_id"]: max(s.get("estimate_s", 1.0), 1e-3) for s in specs}
+        self.cost_left = sum(self.cost.values())
         self.done = self.failed = 0
         self.retries: list[dict] = []  # which trial, which attempt, why
         self.start = self.last_line = time.time()
@@ -187,13 +229,17 @@ class _Progress:
         self.done += 1
         spec = trial.config["spec"]
         elapsed = time.time() - self.start
-        eta = elapsed / self.done * (self.total - self.done)
+        total = sum(self.cost.values())
+        self.cost_left -= self.cost.get(spec["trial_id"], 0.0)
+        eta = elapsed * self.cost_left / max(total - self.cost_left, 1e-9)
         if error:
             self.failed += 1
-            what = "FAILED (see trials/%s.error)" % spec["trial_id"]
+            first = next(iter(spec["members"].values()))
+            what = f"FAILED (see trials/{first}.error" + (" and its block's others)" if len(spec["members"]) > 1 else ")")
         else:
             r = trial.last_result or {}
-            what = f"final return {r.get('final_return', float('nan')):7.1f}, {r.get('env_steps', 0):>8,} steps"
+            what = (f"final return {r.get('final_return', float('nan')):7.1f} (mean of {len(spec['seeds'])}), "
+                    f"{r.get('env_steps', 0):>10,} steps")
         self.log(f"[{self.done:>3}/{self.total}] {spec['trial_id']:<44} {what} | "
                  f"elapsed {_clock(elapsed)}, ETA {_clock(eta)}")
         self.last_line = time.time()
@@ -248,13 +294,20 @@ def start_ray(num_cpus: int | None, address: str | None) -> dict:
     return raysession.start(num_cpus, address, runtime_env)
 
 
-def trial_specs(the_plan: Plan, run_dir: Path, cache: Path, calibrate: bool, log=print) -> list[dict]:
-    """The shared artifacts, then one spec per planned trial."""
+def trial_specs(the_plan: Plan, todo: list[list[PlannedTrial]], run_dir: Path, cache: Path, calibrate: bool,
+                log=print) -> list[dict]:
+    """The shared artifacts, then one spec per block of seeds, the most expensive first (so the
+    longest block does not start last)."""
     artifacts = prepare_artifacts(the_plan, run_dir, log=log)
-    return [make_spec(run_dir, the_plan.suite.name, t.setting, t.method, t.seed, t.episodes, t.params,
-                      *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts,
-                      cache_dir=cache, calibrate=calibrate)
-            for t in the_plan.trials]
+    specs = []
+    for group in todo:
+        t = group[0]
+        spec = make_spec(run_dir, the_plan.suite.name, t.setting, t.method, [g.seed for g in group], t.episodes,
+                         t.params, *artifacts[(t.setting.name, t.method.name)],
+                         noise_rollouts=t.setting.noise_rollouts, cache_dir=cache, calibrate=calibrate)
+        spec["estimate_s"] = estimate_seconds(group)
+        specs.append(spec)
+    return sorted(specs, key=lambda spec: -spec["estimate_s"])
 
 
 def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, log=print,
@@ -264,8 +317,9 @@ def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, 
     import ray
     from ray import tune
 
-    progress = _Progress(len(todo), log, retries, on_retry)
-    log(f"running {len(todo)} trials on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
+    progress = _Progress(todo, log, retries, on_retry)
+    seeds = sum(len(spec["seeds"]) for spec in todo)
+    log(f"running {len(todo)} blocks ({seeds} trials) on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
     tuner = tune.Tuner(
         tune.with_resources(_trainable, {"cpu": 1}),
         param_space={"spec": tune.grid_search(todo)},
@@ -282,18 +336,24 @@ def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, 
 
 def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address: str | None = None,
             log=print, retries: int = 1, resume: bool = False,
-            cache_dir: Path | None = None, calibrate: bool = False) -> tuple[Path, list[str]]:
+            cache_dir: Path | None = None, calibrate: bool = False,
+            seeds_per_trial: int | None = None) -> tuple[Path, list[str]]:
     """Run every trial of the plan; returns the run folder and the ids of failed trials.
 
-    ``resume``: ``run_dir`` holds an interrupted run of the same plan; finished trials (their
-    record files exist) are kept, the others run again. A failing trial is retried ``retries``
-    times before it counts as failed; the other trials go on either way. ``calibrate``: time the
-    calibration workload beside each trial (the gate's speed check).
+    The trials run in blocks of seeds (``seeds_per_trial``, default :func:`block_size` from the plan
+    and the CPUs). ``resume``: ``run_dir`` holds an interrupted run of the same plan; finished trials
+    (their record files exist) are kept, the others run again, regrouped into blocks (a seed's
+    records do not depend on its block). A failing block is retried ``retries`` times before its
+    unfinished seeds count as failed; the other blocks go on either way. ``calibrate``: time the
+    calibration workload beside each block (the gate's speed check).
     """
     if num_cpus is not None and num_cpus < 1:
         raise RunError(f"--num-cpus must be a positive integer, got {num_cpus}")
     if retries < 0:
         raise RunError(f"--retries must be >= 0, got {retries}")
+    if seeds_per_trial is not None and (isinstance(seeds_per_trial, bool) or not isinstance(seeds_per_trial, int)
+                                        or seeds_per_trial < 1):
+        raise RunError(f"--seeds-per-trial must be a positive integer, got {seeds_per_trial!r}")
     cache = Path(cache_dir or DEFAULT_CACHE).resolve()
     manifest = Manifest.resume(run_dir, the_plan, RunError) if resume else None
     runs.check_writable(run_dir, "run folder")  # before Ray starts: a refused run leaves nothing
@@ -305,15 +365,16 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
     try:
         manifest = manifest or Manifest.begin(run_dir, the_plan)
         manifest.running(ray_session)
-        specs = trial_specs(the_plan, run_dir, cache, calibrate, log)
-        manifest.planned(specs, cache)
+        cpus = int(ray.cluster_resources().get("CPU", 1)) or 1
         done_before = runs.finished_trials(run_dir)
-        todo = [s for s in specs if s["trial_id"] not in done_before]
+        todo = blocks([t for t in the_plan.trials if t.id not in done_before], cpus, seeds_per_trial)
+        specs = trial_specs(the_plan, todo, run_dir, cache, calibrate, log)
+        manifest.planned(the_plan, specs, cache)
         if resume:
-            manifest.resumed(done_before, [s["trial_id"] for s in todo])
-            log(f"resuming: {len(done_before)} finished trials kept, {len(todo)} to run")
-        if todo:
-            run_under_tune(todo, run_dir, retries, manifest.resumes, log, on_retry=manifest.retried)
+            manifest.resumed(done_before, [t.id for group in todo for t in group])
+            log(f"resuming: {len(done_before)} finished trials kept, {sum(map(len, todo))} to run")
+        if specs:
+            run_under_tune(specs, run_dir, retries, manifest.resumes, log, on_retry=manifest.retried)
     finally:
         ray.shutdown()
     frame = runs.combine(run_dir)

@@ -1,12 +1,15 @@
-"""One trial = (setting, method, seed): build the learner, run it, write its records atomically.
+"""One trial = (setting, method, block of seeds): build the learner, run it, write each seed's records.
 
-The trial writes its own records (Ray Tune's result files reach the storage folder late, so a
-crashed driver could lose them); the runner only schedules trials and gathers these files.
+A block's seeds train together in one learner (seed-batched: one environment and one network per
+seed, stepped and evaluated together), and each seed's records do not depend on which seeds share
+its block. Each seed's records are written atomically, as soon as that seed has finished (Ray
+Tune's result files reach the storage folder late, so a crashed driver could lose them); the runner
+only schedules blocks and gathers these files, so a resumed run reruns only the seeds without one.
 
 Per setting: the agent learns in ``physics`` (with the sparse-reward wrapper when ``sparse_T`` is
 set); demonstrations and PPO-finetune's pre-training come from ``source_physics``; a noise setting
-then evaluates the trained policy with ``noise_rollouts`` rollouts per Phi, as evaluation rows
-whose setting is ``<name>_phi<Phi>``.
+then evaluates each seed's trained policy with ``noise_rollouts`` rollouts per Phi, as evaluation
+rows whose setting is ``<name>_phi<Phi>``.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import os
 import platform
 import time
 import traceback
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -26,11 +29,11 @@ import pandas as pd
 from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
 from baselines.ppo import PPO, PPOConfig
-from rlbnk.policies import ConcatPolicy, SwitchPolicy, knowledge_action
+from rlbnk.policies import ConcatPolicy, SwitchPolicy
 from suites.definition.protocol import FINAL_EPISODES
 from suites.definition.registry import Method, Setting, config_class, load_tasks, noise_setting_name
-from suites.envs import make_env
-from suites.envs.wrappers import SparseReward, sparsify
+from suites.envs.vector import make_vector_env
+from suites.envs.wrappers import sparsify
 from suites.execution.artifacts import key_of
 from suites.experts import load_expert
 from suites.store import demos as demo_files
@@ -42,15 +45,32 @@ EVAL_SEED_OFFSET = 10_000  # fixed-policy evaluations never replay the demonstra
 NOISE_SEED_OFFSET = 20_000
 
 
-def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seed: int, episodes: int,
+def block_id(setting: str, method: str, seeds: list[int]) -> str:
+    """A block's name: its seeds as ranges (``cartpole__ppo__seeds0-4``, ``...__seeds3,7-9``)."""
+    parts, run = [], [seeds[0]]
+    for s in seeds[1:]:
+        if s == run[-1] + 1:
+            run.append(s)
+        else:
+            parts.append(run)
+            run = [s]
+    parts.append(run)
+    text = ",".join(str(r[0]) if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in parts)
+    return f"{setting}__{method}__seeds{text}"
+
+
+def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seeds: list[int], episodes: int,
               params: dict, demos_path: Path | None, knowledge_path: Path | None,
               noise_rollouts: int | None = None, cache_dir: Path | None = None, calibrate: bool = False) -> dict:
-    """Everything a worker needs, as plain data (it crosses process and machine boundaries)."""
+    """Everything a worker needs for one block of seeds, as plain data (it crosses process and
+    machine boundaries)."""
+    seeds = sorted(int(s) for s in seeds)
     return {
-        "trial_id": trial_id(setting.name, method.name, seed),
+        "trial_id": block_id(setting.name, method.name, seeds),
+        "members": {str(seed): trial_id(setting.name, method.name, seed) for seed in seeds},
         "run_dir": str(run_dir),
         "suite": suite,
-        "seed": seed,
+        "seeds": seeds,
         "setting": {"name": setting.name, "task": setting.task, "physics": setting.physics,
                     "source_physics": setting.source_physics, "sparse_T": setting.sparse_T,
                     "sparse_flush": setting.sparse_flush, "noise": list(setting.noise),
@@ -77,10 +97,9 @@ def _guide(spec: dict, knowledge):
 
 
 def training_env(spec: dict, task):
-    env = make_env(task, spec["setting"]["physics"])
-    if spec["setting"]["sparse_T"]:
-        env = SparseReward(env, spec["setting"]["sparse_T"], flush=spec["setting"]["sparse_flush"])
-    return env
+    """One environment per seed of the block, in the setting's target MDP."""
+    setting = spec["setting"]
+    return make_vector_env(task, len(spec["seeds"]), setting["physics"], setting["sparse_T"], setting["sparse_flush"])
 
 
 @contextmanager
@@ -107,39 +126,63 @@ def _code_hash() -> str:
     return digest.hexdigest()[:12]
 
 
-def pretrained_state(spec: dict, task) -> dict:
-    """PPO trained in the source MDP, once per (inputs, seed, code), in the cache shared across runs.
+def pretrained_states(spec: dict, task) -> list[dict]:
+    """PPO trained in the source MDP, once per (inputs, seed, code), in the cache shared across runs;
+    one state per seed of the block, the missing ones trained together.
 
     Settings that share a source MDP (pole length and cart mass both start from the default
-    CartPole) and later runs or resumed runs load it instead of training again.
+    CartPole) and later runs or resumed runs load them instead of training again. Each seed's file
+    is locked while it is made (in seed order, so two blocks never wait on each other in a cycle).
     """
-    import torch
-
-    method, setting = spec["method"], spec["setting"]
-    key = key_of("pretrain", task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"],
-                 spec["seed"], _code_hash())
-    path = Path(spec["cache_dir"]) / "pretrained" / f"ppo-{key}.pt"
-    with _locked(path.with_suffix(".lock")):  # a second trial with the same key waits, then loads
-        if not path.exists():
-            agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), spec["seed"])
-            for _ in agent.learn(make_env(task, setting["source_physics"]), method["pretrain_episodes"]):
+    method, setting, seeds = spec["method"], spec["setting"], spec["seeds"]
+    paths = {}
+    for seed in seeds:
+        key = key_of("pretrain", task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"],
+                     seed, _code_hash())
+        paths[seed] = Path(spec["cache_dir"]) / "pretrained" / f"ppo-{key}.npz"
+    with ExitStack() as stack:
+        for seed in seeds:
+            stack.enter_context(_locked(paths[seed].with_suffix(".lock")))
+        missing = [seed for seed in seeds if not paths[seed].exists()]
+        if missing:
+            agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), missing)
+            source = make_vector_env(task, len(missing), setting["source_physics"])
+            for _ in agent.learn(source, method["pretrain_episodes"]):
                 pass
-            tmp = path.with_suffix(f".tmp{os.getpid()}")
-            torch.save(agent.state_dict(), tmp)
-            os.replace(tmp, path)
-        return torch.load(path, weights_only=False)
+            for seed, state in zip(missing, agent.state_dict()):
+                tmp = paths[seed].with_suffix(f".tmp{os.getpid()}.npz")
+                np.savez(tmp, **state)
+                os.replace(tmp, paths[seed])
+        states = []
+        for seed in seeds:
+            with np.load(paths[seed]) as data:
+                states.append({k: data[k][()] if data[k].ndim == 0 else data[k].copy() for k in data.files})
+        return states
+
+
+class _Rows:
+    """Fixed policies as one batched act over the block's rows: row i acts with ``policies[i]``."""
+
+    def __init__(self, policies: list):
+        self.policies = policies
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.array([int(policy(o)) for policy, o in zip(self.policies, obs)])
 
 
 def learner_records(spec: dict, task, knowledge):
-    """(phase, iterator of EpisodeRecords, the trained or fixed policy's batched act or None)."""
-    method, seed = spec["method"], spec["seed"]
+    """(phase, episodes per seed, iterator of (seed index, EpisodeRecord), policy_of(i) or None).
+
+    ``policy_of(i)`` gives seed i's trained or fixed policy (with ``act_batch``) once that seed has
+    finished, for the noise evaluation."""
+    method, seeds = spec["method"], spec["seeds"]
     env = training_env(spec, task)
     learner = method["learner"]
     if learner in ("ppo", "ppo_finetune"):
-        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seed, _guide(spec, knowledge))
+        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds, _guide(spec, knowledge))
         if learner == "ppo_finetune":
-            agent.load_state_dict(pretrained_state(spec, task))
-        return "train", agent.learn(env, spec["episodes"]), agent
+            agent.load_state_dict(pretrained_states(spec, task))
+        return "train", spec["episodes"], agent.learn(env, spec["episodes"]), agent.policy
     if learner == "dqfd":
         from baselines.dqfd import DQfD
 
@@ -147,33 +190,36 @@ def learner_records(spec: dict, task, knowledge):
         if spec["setting"]["sparse_T"]:  # replayed demonstrations carry the reward the agent would see
             demos.rewards = sparsify(demos.rewards, demos.terminated | demos.truncated, spec["setting"]["sparse_T"],
                                      spec["setting"]["sparse_flush"]).astype(np.float32)
-        agent = DQfD(task.obs_dim, task.n_actions, config_class("dqfd")(**spec["params"]), seed, demos)
-        return "train", agent.learn(env, spec["episodes"]), agent
-    eval_seed = EVAL_SEED_OFFSET + seed
+        agent = DQfD(task.obs_dim, task.n_actions, config_class("dqfd")(**spec["params"]), seeds, demos)
+        return "train", spec["episodes"], agent.learn(env, spec["episodes"]), agent.policy
+    eval_seeds = [EVAL_SEED_OFFSET + seed for seed in seeds]
+    episodes = method["eval_episodes"]
     if learner == "bc":
         from baselines.bc import train_bc
 
         demos = demo_files.load(spec["demos_path"])
-        policy = train_bc(demos, task.n_actions, config_class("bc")(**spec["params"]), seed)
-        return "eval", evaluate(policy.act, env, method["eval_episodes"], eval_seed), policy
+        policies = [train_bc(demos, task.n_actions, config_class("bc")(**spec["params"]), seed) for seed in seeds]
+        return "eval", episodes, evaluate(_Rows(policies), env, episodes, eval_seeds), policies.__getitem__
     if learner == "expert":
         policy, _ = load_expert(task.name, task.expert)
-        return "eval", evaluate(policy, env, method["eval_episodes"], eval_seed), None
+        return "eval", episodes, evaluate(_Rows([policy] * len(seeds)), env, episodes, eval_seeds), None
     if learner == "knowledge":
-        return "eval", evaluate(lambda obs: knowledge_action(knowledge, obs), env, method["eval_episodes"],
-                                eval_seed, knowledge_share=1.0), None
+        def act(obs):
+            return knowledge.batch(obs).argmax(axis=1)  # argmax K(s) per row: no row depends on another
+
+        return "eval", episodes, evaluate(act, env, episodes, eval_seeds, knowledge_share=1.0), None
     raise ValueError(f"unknown learner {learner!r}")
 
 
-def noise_rows(spec: dict, task, agent, start: float) -> list[dict]:
-    """Evaluation rows of the trained policy at every noise level of the setting."""
+def noise_rows(spec: dict, seed: int, task, policy, start: float) -> list[dict]:
+    """Evaluation rows of one seed's trained policy at every noise level of the setting."""
     from suites.execution.evaluation import make_vector_cartpole, noisy_returns
 
     setting = spec["setting"]
     envs = make_vector_cartpole(setting["noise_rollouts"], setting["physics"], task.max_episode_steps)
     rows = []
     for j, phi in enumerate(setting["noise"]):
-        returns, lengths = noisy_returns(agent.act_batch, envs, phi, NOISE_SEED_OFFSET + 100 * spec["seed"] + j)
+        returns, lengths = noisy_returns(policy.act_batch, envs, phi, NOISE_SEED_OFFSET + 100 * seed + j)
         steps = lengths.cumsum()
         name = noise_setting_name(setting["name"], phi)
         wall = time.perf_counter() - start
@@ -192,42 +238,62 @@ def worker_info() -> dict:
     return {"node": platform.node(), "pid": os.getpid(), "cpu_model": cpu_model(), **compute_info()}
 
 
+def _seed_frame(spec: dict, seed: int, rows: list[dict]) -> pd.DataFrame:
+    frame = pd.DataFrame(rows)
+    frame.insert(0, "seed", seed)
+    frame.insert(0, "method", spec["method"]["name"])
+    frame.insert(0, "suite", spec["suite"])
+    return frame
+
+
 def run_trial(spec: dict) -> dict:
-    """Run one trial and write ``trials/<id>.parquet`` (+ ``<id>.json``: the worker it ran on);
-    on failure write ``trials/<id>.error`` and raise."""
+    """Run one block and write ``trials/<seed's id>.parquet`` (+ ``.json``: the worker it ran on) for
+    each seed as it finishes; on failure write ``trials/<id>.error`` for every unfinished seed and raise."""
     set_torch_threads()
     run_dir = Path(spec["run_dir"])
+    seeds = spec["seeds"]
+    ids = [spec["members"][str(seed)] for seed in seeds]
     info = worker_info()
+    info["block"] = spec["trial_id"]
     if spec.get("calibrate"):
         from suites.execution.calibration import calibrate
 
         info["calibration_before"] = calibrate()
     start = time.perf_counter()
+    written: dict[int, pd.DataFrame] = {}
     try:
         task = load_tasks()[spec["setting"]["task"]]
         knowledge = load_knowledge(spec["knowledge_path"])[0] if spec["knowledge_path"] else None
-        phase, records, agent = learner_records(spec, task, knowledge)
-        rows = []
-        for rec in records:
+        phase, episodes, records, policy_of = learner_records(spec, task, knowledge)
+        rows: list[list[dict]] = [[] for _ in seeds]
+        for i, rec in records:
             if math.isnan(rec.true_return) or math.isnan(rec.agent_return):
-                raise FloatingPointError(f"NaN return in episode {rec.episode}")
-            rows.append({"setting": spec["setting"]["name"], "phase": phase, **rec.as_dict()})
-        if spec["setting"]["noise"]:
-            rows += noise_rows(spec, task, agent, start)
-        frame = pd.DataFrame(rows)
-        frame.insert(0, "seed", spec["seed"])
-        frame.insert(0, "method", spec["method"]["name"])
-        frame.insert(0, "suite", spec["suite"])
+                raise FloatingPointError(f"NaN return in episode {rec.episode} of seed {seeds[i]}")
+            rows[i].append({"setting": spec["setting"]["name"], "phase": phase, **rec.as_dict()})
+            if rec.episode == episodes:  # this seed is done: its policy is final, its records complete
+                if spec["setting"]["noise"]:
+                    rows[i] += noise_rows(spec, seeds[i], task, policy_of(i), start)
+                written[i] = _seed_frame(spec, seeds[i], rows[i])
+                if not spec.get("calibrate"):  # a timed block writes at the end, after its second calibration
+                    runs.write_trial(run_dir, ids[i], written[i], info)
+        if len(written) != len(seeds):
+            raise RuntimeError(f"the learner stopped with seeds {[s for i, s in enumerate(seeds) if i not in written]} unfinished")
         if spec.get("calibrate"):
             info["calibration_after"] = calibrate()
-        runs.write_trial(run_dir, spec["trial_id"], frame, info)
+            for i, frame in written.items():
+                runs.write_trial(run_dir, ids[i], frame, info)
     except Exception:
-        runs.write_trial_error(run_dir, spec["trial_id"], traceback.format_exc())
+        text = traceback.format_exc()
+        done = runs.finished_trials(run_dir)
+        for tid in ids:
+            if tid not in done:
+                runs.write_trial_error(run_dir, tid, text)
         raise
-    own = frame[frame["setting"] == spec["setting"]["name"]]
+    own = pd.concat([f[f["setting"] == spec["setting"]["name"]] for f in written.values()])
     return {
+        "seeds": len(seeds),
         "episodes": len(own),
-        "env_steps": int(own["env_steps"].iloc[-1]),
-        "final_return": float(own.tail(FINAL_EPISODES)["true_return"].mean()),
+        "env_steps": int(own.groupby("seed")["env_steps"].max().sum()),
+        "final_return": float(own.groupby("seed").tail(FINAL_EPISODES)["true_return"].mean()),
         "wall_time": time.perf_counter() - start,
     }

@@ -19,13 +19,14 @@ EVAL_SEED = 10_000  # evaluation episodes never share seeds with training
 
 
 def greedy_returns(agent: PPO, episodes: int, seed: int) -> np.ndarray:
-    return np.array([r.true_return for r in evaluate(agent.act, make_cartpole(), episodes, seed)])
+    policy = agent.policy(0)
+    return np.array([r.true_return for _, r in evaluate(policy.act_batch, make_cartpole(), episodes, [seed])])
 
 
 def train_cartpole_expert(seed: int = 0, max_episodes: int = 3000, log=print) -> dict:
-    agent = PPO(4, 2, PPOConfig(), seed=seed)
+    agent = PPO(4, 2, PPOConfig(), seeds=[seed])
     target = 500.0
-    for record in agent.learn(make_cartpole(), max_episodes):
+    for _, record in agent.learn(make_cartpole(), max_episodes):
         if record.episode % 20 == 0:
             check = greedy_returns(agent, 20, EVAL_SEED)
             log(f"episode {record.episode}: greedy return {check.mean():.1f} (min {check.min():.0f})")
@@ -42,6 +43,6 @@ def train_cartpole_expert(seed: int = 0, max_episodes: int = 3000, log=print) ->
         "eval_return_min": float(final.min()),
     }
     path = weights_path("cartpole", "ppo")
-    save_trained(path, agent._actor, meta)
+    save_trained(path, agent.policy(0).actor, meta)
     log(f"saved {path.name}: greedy return {final.mean():.1f} +- {final.std():.1f} over 100 episodes")
     return meta

@@ -1,0 +1,72 @@
+"""Blocks of seeds: how the runner groups trials, what a block is called, what it costs, and comparing
+two runs' learning."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from suites.analysis.compare import compare_runs
+from suites.definition.registry import load_suite
+from suites.execution.cost import estimate_seconds, rate
+from suites.execution.runner import MAX_BLOCK, blocks, block_size, plan
+from suites.execution.trial import block_id
+from suites.store import runs
+
+
+def test_block_size_fills_the_cpus_and_is_capped():
+    assert block_size(n_pairs=30, n_seeds=5, cpus=2) == 5  # 30 blocks keep 2 CPUs busy
+    assert block_size(n_pairs=30, n_seeds=20, cpus=2) == MAX_BLOCK
+    assert block_size(n_pairs=1, n_seeds=20, cpus=4) == 2  # at least two blocks per CPU: 10 blocks of 2
+    assert block_size(n_pairs=1, n_seeds=1, cpus=8) == 1
+
+
+def test_blocks_group_one_setting_and_method_in_near_equal_sizes():
+    the_plan = plan(load_suite("sparse_reward"), seeds=13)
+    groups = blocks(the_plan.trials, cpus=2)
+    assert sum(map(len, groups)) == len(the_plan.trials)
+    for group in groups:
+        assert len({(t.setting.name, t.method.name) for t in group}) == 1
+    sizes = sorted({len(g) for g in groups})
+    assert sizes == [6, 7]  # 13 seeds in blocks of at most 10: 7 + 6, not 10 + 3
+    assert {len(g) for g in blocks(the_plan.trials, cpus=2, seeds_per_trial=1)} == {1}
+    # resume: the unfinished seeds regroup (a seed's records do not depend on its block)
+    left = [t for t in the_plan.trials if t.seed % 3 == 0]
+    assert all([t.seed for t in g] == [0, 3, 6, 9, 12] for g in blocks(left, cpus=2))
+
+
+def test_block_names():
+    assert block_id("cartpole", "ppo", [0, 1, 2, 3, 4]) == "cartpole__ppo__seeds0-4"
+    assert block_id("cartpole", "ppo", [3, 7, 8, 9]) == "cartpole__ppo__seeds3,7-9"
+    assert block_id("cartpole", "ppo", [2]) == "cartpole__ppo__seeds2"
+
+
+def test_cost_grows_with_seeds_and_uses_the_measured_rates():
+    the_plan = plan(load_suite("normal"), seeds=10)
+    ppo = [t for t in the_plan.trials if t.setting.name == "cartpole" and t.method.name == "ppo"]
+    one, ten = estimate_seconds(ppo[:1]), estimate_seconds(ppo)
+    assert 0 < one < ten < 10 * one  # batching makes ten seeds cheaper than ten blocks of one
+    assert rate("ppo", 10) > rate("ppo", 1) and rate("dqfd", 1) < rate("ppo", 1)
+    assert rate("ppo", 7) == pytest.approx(np.interp(7, [5, 10], [rate("ppo", 5), rate("ppo", 10)]))
+
+
+def fake_run(path, shift, draw, seeds=8, episodes=60):
+    rng = np.random.default_rng(draw)
+    rows = []
+    for seed in range(seeds):
+        curve = np.linspace(20, 200, episodes) + shift + rng.normal(0, 5, episodes)
+        for e, r in enumerate(curve, start=1):
+            rows.append({"suite": "s", "setting": "cartpole", "method": "ppo", "seed": seed, "phase": "train",
+                         "episode": e, "env_steps": e * 100, "length": 100, "true_return": float(r),
+                         "agent_return": float(r), "knowledge_share": 0.0, "wall_time": e * 0.1})
+    path.mkdir()
+    pd.DataFrame(rows, columns=runs.COLUMNS).to_parquet(path / "records.parquet")
+    return path
+
+
+def test_compare_finds_a_shift_and_not_noise(tmp_path):
+    a, same, shifted = fake_run(tmp_path / "a", 0, 1), fake_run(tmp_path / "b", 0, 2), fake_run(tmp_path / "c", 60, 3)
+    close = compare_runs(a, same).set_index("metric")
+    far = compare_runs(a, shifted).set_index("metric")
+    assert close.loc["final", "p_welch"] > 0.05 and close.loc["auc", "p_mann_whitney"] > 0.05
+    assert far.loc["final", "p_welch"] < 1e-6 and far.loc["final", "diff"] == pytest.approx(-60, abs=3)
+    assert far.loc["auc", "ci_low"] < -55 < far.loc["auc", "ci_high"] + 10
