@@ -56,6 +56,6 @@ class SwitchPolicy:
         return p.argmax(axis=1), confidence, confidence > self.threshold
 
 
-def knowledge_action(knowledge: KnowledgeModule, obs: np.ndarray) -> int:
-    """The knowledge module alone: always argmax p (the 'knowledge only' line of the figures)."""
-    return int(knowledge(obs).argmax())
+def knowledge_actions(knowledge: KnowledgeModule, obs: np.ndarray) -> np.ndarray:
+    """The knowledge module alone: argmax p per row of obs (N, d) (the 'knowledge only' line of the figures)."""
+    return knowledge.batch(obs).argmax(axis=1)

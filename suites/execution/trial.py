@@ -29,7 +29,7 @@ import pandas as pd
 from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
 from baselines.ppo import PPO, PPOConfig
-from rlbnk.policies import ConcatPolicy, SwitchPolicy
+from rlbnk.policies import ConcatPolicy, SwitchPolicy, knowledge_actions
 from suites.definition.protocol import FINAL_EPISODES
 from suites.definition.registry import Method, Setting, config_class, load_tasks, noise_setting_name
 from suites.envs.vector import make_vector_env
@@ -114,14 +114,17 @@ def _locked(path: Path):
 
 
 def _code_hash() -> str:
-    """The learner's source: a cached pre-training is reused only by the code that made it."""
+    """The learner's and the environments' source: a cached pre-training is reused only by the code
+    that made it."""
     import hashlib
 
     import baselines.mlp
     import baselines.ppo
+    import baselines.vector_env
+    import suites.envs.vector
 
     digest = hashlib.sha256()
-    for module in (baselines.ppo, baselines.mlp):
+    for module in (baselines.ppo, baselines.mlp, baselines.vector_env, suites.envs.vector):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:12]
 
@@ -204,10 +207,8 @@ def learner_records(spec: dict, task, knowledge):
         policy, _ = load_expert(task.name, task.expert)
         return "eval", episodes, evaluate(_Rows([policy] * len(seeds)), env, episodes, eval_seeds), None
     if learner == "knowledge":
-        def act(obs):
-            return knowledge.batch(obs).argmax(axis=1)  # argmax K(s) per row: no row depends on another
-
-        return "eval", episodes, evaluate(act, env, episodes, eval_seeds, knowledge_share=1.0), None
+        return "eval", episodes, evaluate(lambda obs: knowledge_actions(knowledge, obs), env, episodes, eval_seeds,
+                                          knowledge_share=1.0), None
     raise ValueError(f"unknown learner {learner!r}")
 
 
