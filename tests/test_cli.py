@@ -27,10 +27,10 @@ def test_list():
 def test_dry_run_prints_the_grid_and_writes_nothing(tmp_path):
     out = cli("run", "normal", "--dry-run", "--seeds", "2", "--num-cpus", "2", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    assert "cartpole__rlbnk_switch seeds 0-1" in out.stdout and "env steps" in out.stdout
+    assert "cartpole__rlbnk_switch__seeds0-1" in out.stdout and "env steps" in out.stdout
     assert "48 trials (setting x method x seed) in 24 blocks" in out.stdout and "minutes on 2 CPUs" in out.stdout
     one = cli("run", "normal", "--dry-run", "--seeds", "2", "--seeds-per-trial", "1", cwd=tmp_path)
-    assert "in 48 blocks" in one.stdout and "cartpole__rlbnk_switch seeds 1-1" in one.stdout
+    assert "in 48 blocks" in one.stdout and "cartpole__rlbnk_switch__seeds1 " in one.stdout
     assert list(tmp_path.iterdir()) == []
 
 

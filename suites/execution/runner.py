@@ -25,7 +25,7 @@ from suites.execution import raysession
 from suites.execution.artifacts import build_demos, build_knowledge
 from suites.execution.cost import estimate_seconds
 from suites.execution.manifest import Manifest
-from suites.execution.trial import make_spec, run_trial
+from suites.execution.trial import block_id, make_spec, run_trial
 from suites.store import runs
 from suites.store.runs import trial_id
 
@@ -81,12 +81,12 @@ class Plan:
             max_steps += steps
             cost = estimate_seconds(group)
             seconds += cost
-            name = f"{t.setting.name}__{t.method.name} seeds {group[0].seed}-{group[-1].seed}"
+            name = block_id(t.setting.name, t.method.name, [g.seed for g in group])
             lines.append(f"  {name:<52} {t.method.learner:<12} {episodes:>6} episodes x {len(group):>2}  "
                          f"<= {steps:>11,} steps, ~{_clock(cost)}")
         lines.append(f"at most {max_steps:,} env steps; expected about {seconds / 60:.0f} CPU-minutes, "
-                     f"{seconds / 60 / cpus:.0f} minutes on {cpus} CPUs (rates measured by benchmarks/, "
-                     f"episode lengths by the last full run: suites/config/costs.toml)")
+                     f"{seconds / 60 / cpus:.0f} minutes on {cpus} CPUs (measured rates and episode lengths, "
+                     f"suites/config/costs.toml)")
         return "\n".join(lines)
 
 

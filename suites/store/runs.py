@@ -1,9 +1,9 @@
 """A run folder: one per run, tidy per-episode records, a manifest.
 
     <run_dir>/manifest.json        resolved suite, versions, git commit, machine, seeds, trials, artifacts
-    <run_dir>/trials/<id>.parquet  the records of one finished trial (written by the trial, atomically)
-    <run_dir>/trials/<id>.json     the worker it ran on (node, CPU, torch kernels, BLAS, threads)
-    <run_dir>/trials/<id>.error    the traceback of a trial that failed
+    <run_dir>/trials/<id>.parquet  the records of one finished seed's trial (written by its block, atomically)
+    <run_dir>/trials/<id>.json     the worker and block it ran in (node, CPU, torch kernels, BLAS, threads)
+    <run_dir>/trials/<id>.error    the traceback of a block that failed, for each of its unfinished seeds
     <run_dir>/records.parquet      all trials' records, plus records.csv
     <run_dir>/artifacts/           shared demonstrations and knowledge modules
     <run_dir>/report/              figures and tables (``python -m suites report``)
