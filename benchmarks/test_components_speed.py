@@ -28,14 +28,10 @@ def test_cartpole_step(benchmark):
     benchmark.extra_info["steps_per_s"] = N / benchmark.stats.stats.median
 
 
-@pytest.mark.parametrize("seeds", [1, 10])
-def test_vector_cartpole_step(benchmark, seeds):
-    """One step of a block's CartPoles (suites.envs.vector), resets included."""
-    from suites.envs.vector import VectorCartPole
-
-    env = VectorCartPole(seeds)
+def time_block_steps(benchmark, env, seeds: int, steps: int) -> None:
+    """Step a vector env ``steps`` times with random actions (resets included); µs per block step."""
     env.reset(list(range(seeds)))
-    actions = np.random.default_rng(0).integers(0, 2, (N, seeds))
+    actions = np.random.default_rng(0).integers(0, 2, (steps, seeds))
 
     def run():
         for a in actions:
@@ -44,7 +40,15 @@ def test_vector_cartpole_step(benchmark, seeds):
                 env.reset_done(term | trunc)
 
     benchmark.pedantic(run, rounds=3, iterations=1)
-    benchmark.extra_info["us_per_block_step"] = benchmark.stats.stats.median / N * 1e6
+    benchmark.extra_info["us_per_block_step"] = benchmark.stats.stats.median / steps * 1e6
+
+
+@pytest.mark.parametrize("seeds", [1, 10])
+def test_vector_cartpole_step(benchmark, seeds):
+    """One step of a block's CartPoles (suites.envs.vector), resets included."""
+    from suites.envs.vector import VectorCartPole
+
+    time_block_steps(benchmark, VectorCartPole(seeds), seeds, N)
 
 
 @pytest.mark.parametrize("game", ["catcher", "flappybird"])
@@ -54,18 +58,7 @@ def test_ple_block_step(benchmark, game):
     from suites.definition.registry import load_tasks
     from suites.envs.vector import make_vector_env
 
-    env = make_vector_env(load_tasks()[game], 10)
-    env.reset(list(range(10)))
-    actions = np.random.default_rng(0).integers(0, 2, (N // 10, 10))
-
-    def run():
-        for a in actions:
-            _, _, term, trunc, _ = env.step(a)
-            if (term | trunc).any():
-                env.reset_done(term | trunc)
-
-    benchmark.pedantic(run, rounds=3, iterations=1)
-    benchmark.extra_info["us_per_block_step"] = benchmark.stats.stats.median / (N // 10) * 1e6
+    time_block_steps(benchmark, make_vector_env(load_tasks()[game], 10), 10, N // 10)
 
 
 @pytest.mark.parametrize("kind", ["ppo", "rlbnk_switch", "rlbnk_concat"])

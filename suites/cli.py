@@ -6,6 +6,7 @@ Exit status: 0 success, 1 some trials failed, 2 bad input (one line on stderr, n
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -216,6 +217,10 @@ def main(argv: list[str] | None = None) -> int:
     except (*USER_ERRORS, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away (`... --dry-run | head`): no error of ours; silence the final flush
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except OSError as exc:
         if exc.filename is None:
             raise

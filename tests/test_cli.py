@@ -210,3 +210,16 @@ def test_smoke_run_of_every_suite(tmp_path):
         p.name for p in report.iterdir()}
     again = cli("report", str(tmp_path / "all"), str(tmp_path / "all"))  # several folders at once
     assert again.returncode == 0, again.stderr
+
+
+def test_output_into_a_closed_pipe_is_quiet():
+    """`python -m suites run all --dry-run | head -1`: the reader leaves early; no traceback."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # 1160 lines (~130 kB) do not fit in a pipe's buffer, so the writer is still writing when it closes
+    proc = subprocess.Popen([sys.executable, "-m", "suites", "run", "all", "--dry-run", "--seeds", "20",
+                             "--seeds-per-trial", "1"], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    assert proc.stdout.readline().startswith(b"suite all: 1160 trials")
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 0 and b"Traceback" not in err, err
