@@ -477,7 +477,8 @@ class PPO:
             raise ValueError(f"{len(states)} states for {self.n_seeds} seeds")
         for i, state in enumerate(states):
             if np.shape(state["theta"]) != (self.layout.size,):
-                raise ValueError(f"state {i}: {np.shape(state['theta'])} parameters, this network has {self.layout.size}")
+                raise ValueError(f"state {i}: {np.shape(state['theta'])} parameters, "
+                                 f"this network has {self.layout.size}")
             self.theta[i], self.adam_m[i], self.adam_v[i] = state["theta"], state["adam_m"], state["adam_v"]
             self.adam_t[i], self.updates[i] = state["adam_t"], state["updates"]
             self.return_mean[i], self.return_std[i] = state["return_mean"], state["return_std"]

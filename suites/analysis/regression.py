@@ -6,8 +6,9 @@ per method:
      confidently worse by more than the margin; seed noise alone does not fail it);
    - a throughput floor on *relative speed*: each block's env steps/s (all its seeds' steps over its
      wall time) divided by the rate of a fixed calibration workload (``suites.execution.calibration``)
-     timed in the same worker just before and after it. The median relative speed must stay above ``floor`` x the reference's. A machine that
-     is slower or busy slows the calibration alike, so only the learner's own slowdown fails it.
+     timed in the same worker just before and after it. The median relative speed must stay above
+     ``floor`` x the reference's. A machine that is slower or busy slows the calibration alike, so
+     only the learner's own slowdown fails it.
 
 ``python -m suites check`` (:mod:`suites.check`) runs the suites, then :func:`judge` compares.
 """
