@@ -283,15 +283,6 @@ class PPO:
         u = self._uniform() * cdf[:, -1]
         return (cdf[:, :-1] <= u[:, None]).sum(axis=1)
 
-    def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """Greedy hybrid actions, row i for seed i: the guide's advice where it acts, else argmax."""
-        actions = np.argmax(self.logits(self.inputs(obs)), axis=1)
-        advice = self.guide.advise_batch(obs) if self.guide is not None else None
-        if advice is not None:
-            k_actions, _, k_mask = advice
-            actions = np.where(k_mask, k_actions, actions)
-        return actions
-
     def policy(self, i: int) -> "GreedyPolicy":
         """Seed i's greedy hybrid policy, for evaluation on any number of observations."""
         return GreedyPolicy(self, i)
@@ -489,19 +480,17 @@ class GreedyPolicy:
 
     def __init__(self, agent: PPO, i: int):
         self.agent, self.i = agent, i
+        self._params = agent.layout.views(agent.theta[i: i + 1])  # views of the live row: updates show
 
     @property
     def actor(self) -> NumpyMLP:
         """The seed's actor as a float64 numpy network (what an expert file stores)."""
-        p = self.agent.layout.views(self.agent.theta[self.i: self.i + 1])
-        return NumpyMLP([p[f"a{layer}{kind}"][0] for layer in (1, 2, 3) for kind in ("w", "b")])
+        return NumpyMLP([self._params[f"a{layer}{kind}"][0] for layer in (1, 2, 3) for kind in ("w", "b")])
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         agent = self.agent
         obs = np.asarray(obs)
-        x = agent.inputs(obs)
-        p = agent.layout.views(agent.theta[self.i: self.i + 1])
-        actions = np.argmax(stacked_forward(p, "a", x[None])[0], axis=1)
+        actions = np.argmax(stacked_forward(self._params, "a", agent.inputs(obs)[None])[0], axis=1)
         advice = agent.guide.advise_batch(obs) if agent.guide is not None else None
         if advice is not None:
             actions = np.where(advice[2], advice[0], actions)

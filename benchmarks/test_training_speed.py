@@ -73,43 +73,34 @@ def test_dqfd_block_throughput(benchmark, seeds, cartpole_demos):
     record(benchmark, "dqfd", seeds, rates, pretrain_updates_per_s=sorted(pretrain)[1])
 
 
-def test_sb3_ppo_cartpole(benchmark):
-    """stable-baselines3's PPO (its CartPole defaults: 1 env, n_steps 2048, 10 epochs, minibatch 64)."""
+def sb3_rate(benchmark, make_model, steps: int) -> None:
+    """env steps/s of ``make_model(sb3, gym, torch).learn(steps)``, one torch thread, median of 3."""
     sb3 = pytest.importorskip("stable_baselines3")
     import gymnasium as gym
     import torch
 
     torch.set_num_threads(1)
-    steps = 8_192
     rates = []
 
     def run():
-        model = sb3.PPO("MlpPolicy", gym.make("CartPole-v1"), seed=0, device="cpu", verbose=0)
+        model = make_model(sb3, gym, torch)
         t0 = time.perf_counter()
         model.learn(total_timesteps=steps)
         rates.append(steps / (time.perf_counter() - t0))
 
     benchmark.pedantic(run, rounds=3, iterations=1)
     benchmark.extra_info.update({"env_steps_per_s": sorted(rates)[1], "version": sb3.__version__})
+
+
+def test_sb3_ppo_cartpole(benchmark):
+    """stable-baselines3's PPO (its CartPole defaults: 1 env, n_steps 2048, 10 epochs, minibatch 64)."""
+    sb3_rate(benchmark, lambda sb3, gym, torch: sb3.PPO("MlpPolicy", gym.make("CartPole-v1"), seed=0, device="cpu",
+                                                        verbose=0), 8_192)
 
 
 def test_sb3_dqn_one_update_per_step(benchmark):
     """stable-baselines3's DQN with one gradient update per env step (DQfD's schedule), batch 64."""
-    sb3 = pytest.importorskip("stable_baselines3")
-    import gymnasium as gym
-    import torch
-
-    torch.set_num_threads(1)
-    steps = 3_000
-    rates = []
-
-    def run():
-        model = sb3.DQN("MlpPolicy", gym.make("CartPole-v1"), seed=0, device="cpu", verbose=0, train_freq=1,
-                        gradient_steps=1, learning_starts=0, batch_size=64,
-                        policy_kwargs={"net_arch": [64, 64], "activation_fn": torch.nn.Tanh})
-        t0 = time.perf_counter()
-        model.learn(total_timesteps=steps)
-        rates.append(steps / (time.perf_counter() - t0))
-
-    benchmark.pedantic(run, rounds=3, iterations=1)
-    benchmark.extra_info.update({"env_steps_per_s": sorted(rates)[1], "version": sb3.__version__})
+    sb3_rate(benchmark, lambda sb3, gym, torch: sb3.DQN(
+        "MlpPolicy", gym.make("CartPole-v1"), seed=0, device="cpu", verbose=0, train_freq=1, gradient_steps=1,
+        learning_starts=0, batch_size=64, policy_kwargs={"net_arch": [64, 64], "activation_fn": torch.nn.Tanh}),
+        3_000)
