@@ -633,8 +633,8 @@ class DQfD:
 
 
 class GreedyPolicy:
-    """One seed of a :class:`DQfD` block as a greedy policy: ``act(obs)`` and ``act_batch(obs (N, d))``,
-    on the seed's live weights."""
+    """One seed of a :class:`DQfD` block as a greedy policy: ``act(obs)``, ``act_batch(obs (N, d))`` and
+    ``decide_batch``, on the seed's live weights."""
 
     def __init__(self, agent: DQfD, i: int):
         self.agent, self.i = agent, i
@@ -649,6 +649,11 @@ class GreedyPolicy:
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         return np.argmax(self.q_values(np.atleast_2d(obs)), axis=1)
+
+    def decide_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(greedy actions, where a guide decided): the PPO policies' interface; DQfD has no guide."""
+        actions = self.act_batch(obs)
+        return actions, np.zeros(len(actions), dtype=bool)
 
     def act(self, obs: np.ndarray) -> int:
         return int(np.argmax(self.q_values(obs)))

@@ -476,7 +476,8 @@ class PPO:
 
 
 class GreedyPolicy:
-    """One seed of a :class:`PPO` block as a greedy policy: ``act(obs)`` and ``act_batch(obs (N, d))``."""
+    """One seed of a :class:`PPO` block as a greedy policy: ``act(obs)``, ``act_batch(obs (N, d))`` and
+    ``decide_batch`` (the actions and where the guide chose them)."""
 
     def __init__(self, agent: PPO, i: int):
         self.agent, self.i = agent, i
@@ -487,14 +488,19 @@ class GreedyPolicy:
         """The seed's actor as a float64 numpy network (what an expert file stores)."""
         return NumpyMLP([self._params[f"a{layer}{kind}"][0] for layer in (1, 2, 3) for kind in ("w", "b")])
 
-    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+    def decide_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(greedy actions, where the guide's advice overrode the actor) for obs (N, d): evaluations
+        report how often the knowledge module acted."""
         agent = self.agent
         obs = np.asarray(obs)
         actions = np.argmax(stacked_forward(self._params, "a", agent.inputs(obs)[None])[0], axis=1)
         advice = agent.guide.advise_batch(obs) if agent.guide is not None else None
-        if advice is not None:
-            actions = np.where(advice[2], advice[0], actions)
-        return actions
+        if advice is None:
+            return actions, np.zeros(len(actions), dtype=bool)
+        return np.where(advice[2], advice[0], actions), np.asarray(advice[2], dtype=bool)
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        return self.decide_batch(obs)[0]
 
     def act(self, obs: np.ndarray) -> int:
         return int(self.act_batch(np.asarray(obs)[None])[0])

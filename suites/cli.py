@@ -30,6 +30,23 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _seeds(text: str) -> int | str:
+    """A number of seeds, or "auto" (rounds of seeds until the claims are decided)."""
+    if text == "auto":
+        return text
+    try:
+        return _positive_int(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer or 'auto', got {text!r}") from None
+
+
+def _at_least_two(text: str) -> int:
+    value = _positive_int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be at least 2 (a round needs a variance), got {text!r}")
+    return value
+
+
 class _Parser(argparse.ArgumentParser):
     """Bad arguments are one line (which argument, what is allowed) and exit status 2."""
 
@@ -45,7 +62,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a suite under Ray Tune, then write its report")
     run.add_argument("suite", help="suite name (see `list`)")
-    run.add_argument("--seeds", type=_positive_int, help="number of seeds (0..N-1); default: the suite's")
+    run.add_argument("--seeds", type=_seeds, help="number of seeds (0..N-1), or 'auto': rounds of seeds, added "
+                     "only where claims are undecided (alpha spending); default: the suite's")
+    run.add_argument("--max-seeds", type=_at_least_two, default=30, help="--seeds auto: the cap (default 30)")
+    run.add_argument("--round-seeds", type=_at_least_two, default=5,
+                     help="--seeds auto: seeds per round (default 5)")
+    run.add_argument("--spending", choices=["pocock", "obrien-fleming"], default="pocock",
+                     help="--seeds auto: the alpha-spending rule over rounds (default pocock)")
     run.add_argument("--episodes", type=_positive_int, help="episodes per learning trial; default: the suite's")
     run.add_argument("--smoke", action="store_true", help="tiny budget for every setting (CI)")
     run.add_argument("--dry-run", action="store_true", help="print the trial grid and cost estimate, run nothing")
@@ -107,6 +130,7 @@ def cmd_run(args) -> int:
 
     suite = load_suite(args.suite)
     seeds, episodes, smoke = args.seeds, args.episodes, args.smoke
+    adaptive = None
     if args.resume is not None:
         if args.out is not None:
             raise RunError("--resume and --out both name the run folder: give one")
@@ -117,16 +141,38 @@ def cmd_run(args) -> int:
             raise RunError(f"--resume {args.resume}: that folder holds a run of suite {before.get('suite')!r}, "
                            f"not {suite.name!r}")
         seeds, episodes, smoke = seeds or before["seeds"], episodes or before["episodes"], smoke or before["smoke"]
-    the_plan = plan(suite, seeds=seeds, episodes=episodes, smoke=smoke)
-    if args.dry_run:
-        print(the_plan.describe(cpus=args.num_cpus, seeds_per_trial=args.seeds_per_trial))
-        return 0
-    run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
-    _warn_drift()
-    run_dir, failed = execute(the_plan, run_dir, num_cpus=args.num_cpus, address=args.address,
-                              log=lambda line: print(line, flush=True), retries=args.retries,
-                              resume=args.resume is not None, cache_dir=args.cache_dir,
-                              seeds_per_trial=args.seeds_per_trial)
+        adaptive = before.get("adaptive")  # None for a fixed run, which --seeds auto continues as its first round
+    if seeds == "auto":
+        from suites.execution.adaptive import check_options, run_adaptive
+
+        adaptive = adaptive or {"round_seeds": args.round_seeds, "max_seeds": args.max_seeds,
+                                "spending": args.spending}
+        planned = check_options(adaptive["round_seeds"], adaptive["max_seeds"], adaptive["spending"])
+        if args.dry_run:
+            print(f"--seeds auto: rounds at {planned} seeds ({adaptive['spending']} alpha spending); the first "
+                  "round, then only the arms of undecided claims:")
+            print(plan(suite, seeds=planned[0], episodes=episodes, smoke=smoke)
+                  .describe(cpus=args.num_cpus, seeds_per_trial=args.seeds_per_trial))
+            return 0
+        run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
+        _warn_drift()
+        run_dir, failed = run_adaptive(suite, run_dir, round_seeds=adaptive["round_seeds"],
+                                       max_seeds=adaptive["max_seeds"], spending=adaptive["spending"],
+                                       episodes=episodes, smoke=smoke, resume=args.resume is not None,
+                                       log=lambda line: print(line, flush=True), num_cpus=args.num_cpus,
+                                       address=args.address, retries=args.retries, cache_dir=args.cache_dir,
+                                       seeds_per_trial=args.seeds_per_trial)
+    else:
+        the_plan = plan(suite, seeds=seeds, episodes=episodes, smoke=smoke)
+        if args.dry_run:
+            print(the_plan.describe(cpus=args.num_cpus, seeds_per_trial=args.seeds_per_trial))
+            return 0
+        run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
+        _warn_drift()
+        run_dir, failed = execute(the_plan, run_dir, num_cpus=args.num_cpus, address=args.address,
+                                  log=lambda line: print(line, flush=True), retries=args.retries,
+                                  resume=args.resume is not None, cache_dir=args.cache_dir,
+                                  seeds_per_trial=args.seeds_per_trial)
     if not args.no_report:
         from suites.analysis.report import make_report
 

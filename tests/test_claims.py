@@ -1,24 +1,27 @@
-"""The claims registry and the verdict layer on synthetic per-seed tables."""
+"""The claims registry, the tests each claim kind runs, and the verdict rule, on synthetic per-seed tables."""
 
 import math
 
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats as st
 
 from suites.analysis import claims as C
+from suites.analysis.claims.hypotheses import t_pvalues
+from suites.analysis.claims.verdict import claim_verdict
 from suites.definition.claims import Claim, ClaimDefinitionError, load_claims
-from suites.analysis import stats
+from suites.definition.registry import load_suite, load_tasks
+from suites.execution.adaptive import covered_claims
 
 N_BOOT = 400
-SEEDS = range(5)
 
 # fixed, hand-picked per-seed values (5 seeds)
 HIGH = np.array([98.0, 102.0, 100.0, 97.0, 103.0])
 LOW = np.array([50.0, 55.0, 45.0, 52.0, 48.0])
 NOISY_A = np.array([10.0, 14.0, 8.0, 12.0, 12.0])    # mean 11.2
 NOISY_B = np.array([11.0, 9.0, 13.0, 10.0, 12.0])    # mean 11.0
-
+CAP = np.full(5, 500.0)
 
 pytestmark = pytest.mark.usefixtures("no_warnings")
 
@@ -34,242 +37,233 @@ def frame(spec: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def claim(cid, setting="s", metric="final", method="m", baseline="b", direction="greater", test="welch",
-          kind="compare", settings=None, alpha=0.05):
-    return Claim(cid, f"claim {cid}", kind, tuple(settings) if settings else (setting,), metric, method,
-                   baseline, direction, test, alpha)
+def claim(cid, **kw) -> Claim:
+    base = dict(id=cid, text=f"claim {cid}", section="-", figure="-", kind="compare", hypothesis="superiority",
+                metric="final", direction="greater", settings=("s",), methods=("m",), baselines=("b",), margin=None)
+    return Claim(**{**base, **kw})
 
 
 def evaluate(df, claims):
-    return C.evaluate_claims(df, claims, n_boot=N_BOOT).set_index("id")
+    return {r.claim.id: r for r in C.evaluate_claims(df, claims, n_boot=N_BOOT)}
 
 
 # ------------------------------------------------------------------------------------------ registry
-def test_shipped_registry_loads():
+def test_shipped_registry_covers_section_5():
     claims = load_claims()
-    ids = [c.id for c in claims]
-    assert len(ids) == len(set(ids)) >= 20
-    for required in ["fig7-cartpole-jumpstart", "fig7-catcher-jumpstart", "fig7-flappybird-jumpstart",
-                     "fig7-cartpole-switch-final", "fig7-cartpole-concat-auc", "fig7-cartpole-dqfd-over-concat",
-                     "fig8-T25-switch-final", "fig8-T50-switch-final", "fig8-T100-switch-final",
-                     "fig8-trend-ppo-vs-switch", "fig9-pole_length-switch-over-ppo",
-                     "fig9-cart_mass-switch-over-finetune", "fig9-cart_mass-bc-below-switch",
-                     "fig10-concat-over-ppo", "fig10-concat-over-switch"]:
-        assert required in ids
+    ids = {c.id for c in claims}
+    assert len(ids) == len(claims) >= 50
+    for required in [  # the claims of 5.2.1-5.4 the review listed as missing, and the old ones
+            "fig7-cartpole-switch-near-optimal-200", "fig7-catcher-switch-near-optimal-200",
+            "fig7-flappybird-switch-near-optimal-200", "fig7-catcher-switch-episodes",
+            "fig7-flappybird-switch-episodes", "fig8-T25-concat-final", "fig8-switch-over-dqfd",
+            "fig8-concat-over-dqfd", "fig8-switch-converges-200", "fig8-switch-smaller-variance",
+            "fig8-dqfd-degrades-with-T", "fig8-switch-less-influenced-than-ppo", "fig9-pole_length-switch-best",
+            "fig9-cart_mass-switch-best", "fig9-pole_length-finetune-comparable-concat", "fig9-pole_length-dqfd-worst",
+            "fig9-cart_mass-dqfd-worst", "fig10-every-policy-degrades", "fig10-concat-over-switch",
+            "fig7-cartpole-switch-jumpstart", "fig9-cart_mass-finetune-over-concat"]:
+        assert required in ids, required
     by_id = {c.id: c for c in claims}
-    trend = by_id["fig8-trend-ppo-vs-switch"]
-    assert trend.kind == "trend" and trend.settings == ("sparse_T25", "sparse_T50", "sparse_T100")
-    assert (trend.method, trend.baseline, trend.direction) == ("rlbnk_switch", "ppo", "less")
-    maj = by_id["fig10-concat-over-ppo"]
-    assert maj.kind == "majority" and maj.metric == "eval_return" and len(maj.settings) == 5
-    dq = by_id["fig7-cartpole-dqfd-over-concat"]
-    assert (dq.method, dq.baseline, dq.direction) == ("dqfd", "rlbnk_concat", "greater")
+    assert by_id["fig9-pole_length-finetune-comparable-concat"].hypothesis == "equivalence"
+    assert by_id["fig8-switch-less-influenced-than-ppo"].kind == "slope_difference"
+    assert by_id["fig10-concat-over-ppo"].required == 4 and len(by_id["fig10-concat-over-ppo"].elements()) == 5
+    assert by_id["fig9-cart_mass-dqfd-worst"].required == 5
     for c in claims:
-        if c.metric == "episodes_to_solved":
-            assert c.direction == "less" and c.test == "mannwhitney_censored"
+        assert c.section and c.figure and c.text
+        if c.metric == "final":
+            raise AssertionError(f"{c.id}: final-policy claims use greedy evaluation (final_eval)")
 
 
-def test_shipped_registry_on_empty_table_is_not_run():
-    df = pd.DataFrame(columns=["setting", "method", "seed", "final"])
-    table = C.evaluate_claims(df, n_boot=10)
-    assert (table["verdict"] == "not run").all()
-    assert len(C.verdict_markdown(table).splitlines()) == len(table) + 2
+def test_every_shipped_claim_is_run_by_the_all_suite():
+    claims = load_claims()
+    assert [c.id for c in covered_claims(load_suite("all"), claims)] == [c.id for c in claims]
+
+
+def test_level_claims_test_against_the_tasks_solved_return():
+    solved = {name: t.solved_return for name, t in load_tasks().items()}
+    for c in load_claims():
+        if c.kind == "level":
+            task = "cartpole" if c.settings[0].startswith("sparse") else c.settings[0]
+            assert c.value == solved[task], c.id
 
 
 BAD = {
     "unknown field": ('colour = "red"', "colour", "allowed: id, text"),
-    "bad metric": ('metric = "speed"', "metric", "allowed: jump_start, final, auc, episodes_to_solved, eval_return"),
-    "bad direction": ('direction = "up"', "direction", "allowed: greater, less"),
-    "bad test": ('test = "ttest"', "test", "allowed: welch, mannwhitney_censored, linregress"),
+    "bad metric": ('metric = "speed"', "metric", "allowed: jump_start, final, auc"),
+    "bad kind": ('kind = "trend"', "kind", "allowed: compare, level, slope, slope_difference, spread"),
+    "bad hypothesis": ('hypothesis = "better"', "hypothesis", "allowed: superiority, noninferiority, equivalence"),
+    "no margin": ('hypothesis = "equivalence"', "margin", "needs a margin"),
+    "fixed policy on the training curve": ('baseline = "bc"', "metric", "fixed policies, scored by greedy evaluation"),
+    "at_least too large": ("at_least = 2", "at_least", "between 1 and the claim's 1 elementary tests"),
 }
-GOOD_ENTRY = {"metric": 'metric = "final"', "direction": 'direction = "greater"', "test": 'test = "welch"'}
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_claims_file_one_line_error(tmp_path, case):
     line, field, allowed = BAD[case]
-    entry = dict(GOOD_ENTRY)
-    key = line.split(" = ")[0]
-    entry[key] = line
-    body = "\n".join(['[[claims]]', 'id = "x-claim"', 'text = "t"', 'setting = "s"', 'method = "m"',
-                      'baseline = "b"', *entry.values()])
+    entry = {"section": 'section = "5"', "figure": 'figure = "7"', "metric": 'metric = "final"',
+             "baseline": 'baseline = "ppo"'}
+    entry[line.split(" = ")[0]] = line
+    body = "\n".join(['[[claims]]', 'id = "x-claim"', 'text = "t"', 'setting = "s"', 'method = "m"', *entry.values()])
     path = tmp_path / "bad_claims.toml"
     path.write_text(body + "\n")
     with pytest.raises(ClaimDefinitionError) as err:
         load_claims(path)
     msg = str(err.value)
-    assert isinstance(err.value, ValueError)
-    assert "\n" not in msg
-    assert "bad_claims.toml" in msg and "'x-claim'" in msg and f"'{field}'" in msg and allowed in msg
+    assert "\n" not in msg and "bad_claims.toml" in msg and "'x-claim'" in msg and f"'{field}'" in msg
+    assert allowed in msg
 
 
-def test_bad_claims_file_structure(tmp_path):
-    path = tmp_path / "c.toml"
-    path.write_text('[[claims]]\nid = "a"\ntext = "t"\nsetting = "s"\nmetric = "episodes_to_solved"\n'
-                    'method = "m"\nbaseline = "b"\ndirection = "less"\ntest = "welch"\n')
-    with pytest.raises(ClaimDefinitionError, match="'a': field 'test'.*allowed: mannwhitney_censored"):
-        load_claims(path)
-    path.write_text('[[claims]]\nid = "a"\ntext = "t"\nkind = "trend"\nsetting = "s"\nmetric = "final"\n'
-                    'method = "m"\nbaseline = "b"\ndirection = "less"\ntest = "linregress"\n')
-    with pytest.raises(ClaimDefinitionError, match="field 'setting'"):
-        load_claims(path)
-    path.write_text("[[claims]\n")
-    with pytest.raises(ClaimDefinitionError, match="not valid TOML"):
-        load_claims(path)
-    with pytest.raises(ClaimDefinitionError, match="file not found"):
-        load_claims(tmp_path / "missing.toml")
+# ---------------------------------------------------------------------------------- the hypotheses
+def test_pvalues_are_the_shifted_welch_tests():
+    a, b, m = HIGH, HIGH - 20 + NOISY_A - 11.2, 25.0
+    d = a.mean() - b.mean()
+    se = math.sqrt(a.var(ddof=1) / 5 + b.var(ddof=1) / 5)
+    df = st.ttest_ind(a, b, equal_var=False).df
+
+    def welch(shift, alternative):  # H1: mean(a) - mean(b) (> or <) shift
+        return st.ttest_ind(a - shift, b, equal_var=False, alternative=alternative).pvalue
+
+    p_for, p_against = t_pvalues("superiority", d, se, df, m)
+    assert math.isclose(p_for, welch(0, "greater")) and math.isclose(p_against, welch(m, "less"))
+    p_for, p_against = t_pvalues("noninferiority", d, se, df, m)
+    assert math.isclose(p_for, welch(-m, "greater")) and math.isclose(p_against, welch(-m, "less"))
+    p_for, p_against = t_pvalues("equivalence", d, se, df, m)
+    assert math.isclose(p_for, max(welch(-m, "greater"), welch(m, "less")))
+    assert math.isclose(p_against, min(1, 2 * min(welch(m, "greater"), welch(-m, "less"))))
+    # without a margin, superiority is refuted only by the opposite direction
+    assert math.isclose(t_pvalues("superiority", d, se, df, None)[1], welch(0, "less"))
 
 
-# ------------------------------------------------------------------------------------------ verdicts
-def test_compare_verdicts():
-    df = frame({("win", "m"): {"final": HIGH}, ("win", "b"): {"final": LOW},
-                ("lose", "m"): {"final": LOW}, ("lose", "b"): {"final": HIGH},
-                ("tie", "m"): {"final": NOISY_A}, ("tie", "b"): {"final": NOISY_B}})
-    claims = [claim("win", "win"), claim("lose", "lose"), claim("tie", "tie"), claim("absent", "nowhere"),
-              claim("absent-method", "win", method="other")]
-    t = evaluate(df, claims)
-    assert t.loc["win", "verdict"] == "reproduced"
-    assert t.loc["lose", "verdict"] == "not reproduced"
-    assert t.loc["tie", "verdict"] == "inconclusive"
-    assert t.loc["absent", "verdict"] == "not run" and "nowhere" in t.loc["absent", "detail"]
-    assert t.loc["absent-method", "verdict"] == "not run"
-
-    win = t.loc["win"]
-    assert (win["test"], win["metric"], win["method"], win["baseline"]) == ("welch", "final", "m", "b")
-    assert win["n_method"] == 5 and win["n_baseline"] == 5
-    assert win["mean_method"] == pytest.approx(100.0) and win["difference"] == pytest.approx(50.0)
-    assert win["hedges_g"] == pytest.approx(stats.hedges_g(HIGH, LOW))
-    assert win["poi"] == 1.0
-    assert win["ci_low"] < 50 < win["ci_high"] and win["ci_low"] > 0
-    p = stats.welch_t(HIGH, LOW, alternative="greater")[1]
-    assert win["p"] == pytest.approx(p)
-    assert math.isnan(win["seeds_needed"])             # only for inconclusive claims
-
-    tie = t.loc["tie"]
-    assert tie["ci_low"] < 0 < tie["ci_high"]
-    # 3 tests ran (absent ones are left out of the family): seeds at alpha / 3, one-sided
-    assert tie["seeds_needed"] == stats.seeds_needed(NOISY_A, NOISY_B, 0.05 / 3, 0.8, "greater")
-    assert math.isfinite(tie["seeds_needed"]) and tie["seeds_needed"] > 5
-
-
-def test_holm_family_is_the_claims_evaluated_together():
-    a = np.array([12.0, 10.0, 14.0, 11.0, 13.0])
-    b = np.array([10.0, 9.0, 12.0, 8.0, 11.0])
-    p = stats.welch_t(a, b, alternative="greater")[1]
-    assert 0.0125 < p < 0.05                            # significant alone, not after Holm over 4
-    df = frame({(f"s{i}", m): {"final": v} for i in range(4) for m, v in (("m", a), ("b", b))})
-    alone = evaluate(df, [claim("c0", "s0")])
-    assert alone.loc["c0", "verdict"] == "reproduced"
-    together = evaluate(df, [claim(f"c{i}", f"s{i}") for i in range(4)])
-    assert (together["verdict"] == "inconclusive").all()
-    np.testing.assert_allclose(together["p_holm"], min(1.0, 4 * p))
-
-
-def test_ci_on_wrong_side_is_not_reproduced():
-    t = C._Test(alpha=0.05, p=0.97, p_opp=0.03, ci=(-4.0, -0.5), wrong_side=True, p_holm=1.0, p_opp_holm=0.3)
-    assert t.verdict == "not reproduced"
-    t.wrong_side = False
-    assert t.verdict == "inconclusive"
-
-
-def test_direction_less_and_censored_episodes():
-    fast = np.array([100.0, 120.0, 90.0, 110.0, 130.0])
-    never = np.full(5, np.nan)
-    slow_some = np.array([400.0, np.nan, np.nan, 450.0, np.nan])
-    df = frame({("cp", "m"): {"episodes_to_solved": fast}, ("cp", "b"): {"episodes_to_solved": never},
-                ("cp", "c"): {"episodes_to_solved": slow_some}})
-    claims = [claim("faster", "cp", "episodes_to_solved", "m", "b", "less", "mannwhitney_censored"),
-              claim("slower", "cp", "episodes_to_solved", "b", "m", "less", "mannwhitney_censored"),
-              claim("vs-partial", "cp", "episodes_to_solved", "m", "c", "less", "mannwhitney_censored")]
-    t = evaluate(df, claims)
-    assert t.loc["faster", "verdict"] == "reproduced"      # never reached counts as worse
-    assert t.loc["faster", "poi"] == 1.0 and t.loc["faster", "ci_of"] == "P(improvement)"
-    assert t.loc["slower", "verdict"] == "not reproduced"
-    assert t.loc["vs-partial", "verdict"] == "reproduced"
-    assert t.loc["vs-partial", "center"] == "median" and t.loc["vs-partial", "difference"] < 0
-
-
-def test_majority_claim():
-    phis = [f"noise_phi0.{i}0" for i in range(1, 6)]
-    spec = {}
-    wins = {"noise_phi0.10", "noise_phi0.20", "noise_phi0.30"}
-    for s in phis:
-        spec[(s, "m")] = {"eval_return": HIGH if s in wins else NOISY_A}
-        spec[(s, "b")] = {"eval_return": LOW if s in wins else NOISY_B}
-    df = frame(spec)
-    t = evaluate(df, [claim("most", kind="majority", settings=phis, metric="eval_return"),
-                      claim("fails", kind="majority", settings=phis, metric="eval_return", method="b",
-                            baseline="m")])
-    assert t.loc["most", "verdict"] == "reproduced"
-    assert "3/5 settings reproduced" in t.loc["most", "detail"]
-    assert t.loc["most", "n_method"] == 25
-    assert t.loc["fails", "verdict"] == "not reproduced"
-    two = evaluate(df[df["setting"] != "noise_phi0.30"],
-                   [claim("partial", kind="majority", settings=phis, metric="eval_return")])
-    assert two.loc["partial", "verdict"] == "not run"     # a setting without runs
-
-
-def test_majority_inconclusive_gives_kth_seeds():
-    phis = ["p1", "p2", "p3"]
-    spec = {}
-    for s in phis:
-        spec[(s, "m")] = {"eval_return": HIGH if s == "p1" else NOISY_A}
-        spec[(s, "b")] = {"eval_return": LOW if s == "p1" else NOISY_B}
-    t = evaluate(frame(spec), [claim("maj", kind="majority", settings=phis, metric="eval_return")])
-    row = t.loc["maj"]
-    assert row["verdict"] == "inconclusive"
-    assert "1/3 settings reproduced" in row["detail"]
-    # k = 2 of 3: the second-smallest per-setting seeds needed (family of 3 tests): a noisy setting's
-    per_setting = sorted([stats.seeds_needed(HIGH, LOW, 0.05 / 3, 0.8, "greater")]
-                         + 2 * [stats.seeds_needed(NOISY_A, NOISY_B, 0.05 / 3, 0.8, "greater")])
-    assert row["seeds_needed"] == per_setting[1] == stats.seeds_needed(NOISY_A, NOISY_B, 0.05 / 3, 0.8, "greater")
-
-
-def test_trend_claim():
-    ts = ["sparse_T25", "sparse_T50", "sparse_T100"]
-    falling = [HIGH, HIGH - 30, HIGH - 60]
-    flat = [NOISY_A + 100, NOISY_B + 100, NOISY_A + 100]
-    spec = {}
-    for i, s in enumerate(ts):
-        spec[(s, "ppo")] = {"final": falling[i]}
-        spec[(s, "rlbnk")] = {"final": flat[i]}
-        spec[(s, "falls_too")] = {"final": falling[i] + 5}
-    df = frame(spec)
-    t = evaluate(df, [claim("trend", kind="trend", settings=ts, method="rlbnk", baseline="ppo", direction="less",
-                            test="linregress"),
-                      claim("both-fall", kind="trend", settings=ts, method="falls_too", baseline="ppo",
-                            direction="less", test="linregress"),
-                      claim("reverse", kind="trend", settings=ts, method="ppo", baseline="rlbnk", direction="less",
-                            test="linregress")])
-    row = t.loc["trend"]
-    assert row["verdict"] == "reproduced"
-    assert row["mean_baseline"] == pytest.approx(-30.0) and row["center"] == "slope"
-    assert row["ci_high"] < 0
-    assert t.loc["both-fall", "verdict"] == "not reproduced"   # the method's slope is significant too
-    assert t.loc["reverse", "verdict"] == "not reproduced"     # the "method" falls significantly
-
-
-def test_markdown_and_input_checks():
+def test_superiority_verdicts_are_symmetric():
     df = frame({("s", "m"): {"final": HIGH}, ("s", "b"): {"final": LOW}})
-    c = [Claim("c|1", "a | b", "compare", ("s",), "final", "m", "b", "greater", "welch")]
-    md = C.verdict_markdown(C.evaluate_claims(df, c, n_boot=N_BOOT))
-    lines = md.strip().splitlines()
-    assert lines[0] == "| claim id | claim | verdict | effect | 95% CI | p (Holm) | seeds needed |"
-    assert len(lines) == 3 and "c\\|1" in lines[2] and "**reproduced**" in lines[2]
+    r = evaluate(df, [claim("win", margin=10.0)])["win"]
+    assert r.verdict == "reproduced" and r.main.p_for_adj <= 0.05
+    r = evaluate(df, [claim("lose", methods=("b",), baselines=("m",), margin=10.0)])["lose"]
+    assert r.verdict == "not reproduced" and r.main.p_against_adj <= 0.05  # a corrected test, not a CI
+    noisy = frame({("s", "m"): {"final": NOISY_A}, ("s", "b"): {"final": NOISY_B}})
+    assert evaluate(noisy, [claim("tie", margin=10.0)])["tie"].verdict == "not reproduced"  # |diff| << 10
+    assert evaluate(noisy, [claim("tie")])["tie"].verdict == "inconclusive"  # no margin: nothing refutes it
+
+
+def test_both_at_the_cap_is_no_improvement_that_matters():
+    df = frame({("s", "m"): {"final_eval": CAP}, ("s", "b"): {"final_eval": CAP}})
+    r = evaluate(df, [claim("cap", metric="final_eval", margin=25.0)])["cap"]
+    assert r.verdict == "not reproduced" and r.main.difference == 0
+    assert evaluate(df, [claim("eq", metric="final_eval", hypothesis="equivalence", margin=25.0)])["eq"].verdict \
+        == "reproduced"
+
+
+def test_noninferiority_and_equivalence():
+    near = frame({("s", "m"): {"final": HIGH - 3}, ("s", "b"): {"final": HIGH}})
+    ni = claim("ni", hypothesis="noninferiority", margin=25.0)
+    eq = claim("eq", hypothesis="equivalence", margin=25.0)
+    out = evaluate(near, [ni, eq])
+    assert out["ni"].verdict == "reproduced" and out["eq"].verdict == "reproduced"
+    far = frame({("s", "m"): {"final": LOW}, ("s", "b"): {"final": HIGH}})
+    out = evaluate(far, [ni, eq])
+    assert out["ni"].verdict == "not reproduced" and out["eq"].verdict == "not reproduced"
+
+
+def test_level_claim():
+    good = frame({("s", "m"): {"eval_after_200": np.array([490.0, 500, 495, 500, 485])}})
+    bad = frame({("s", "m"): {"eval_after_200": np.array([300.0, 350, 280, 320, 310])}})
+    c = claim("lvl", kind="level", hypothesis="noninferiority", metric="eval_after_200", baselines=(), value=475.0,
+              margin=25.0)
+    assert evaluate(good, [c])["lvl"].verdict == "reproduced"
+    r = evaluate(bad, [c])["lvl"]
+    assert r.verdict == "not reproduced" and r.main.mean_baseline == 475.0
+
+
+def test_slope_and_slope_difference():
+    settings = ("t1", "t2", "t3")
+    spec = {}
+    for i, s in enumerate(settings):
+        spec[(s, "b")] = {"auc": HIGH - 100 * i}   # degrades by 100 per step
+        spec[(s, "m")] = {"auc": HIGH + NOISY_A - 11.2}  # flat
+    df = frame(spec)
+    slope = claim("sl", kind="slope", settings=settings, methods=("b",), baselines=(), metric="auc",
+                  direction="less", margin=25.0)
+    flat = claim("flat", kind="slope", settings=settings, methods=("m",), baselines=(), metric="auc",
+                 direction="less", margin=25.0)
+    diff = claim("diff", kind="slope_difference", settings=settings, metric="auc", margin=25.0)
+    out = evaluate(df, [slope, flat, diff])
+    assert out["sl"].verdict == "reproduced" and math.isclose(out["sl"].main.difference, -100)
+    assert out["flat"].verdict == "not reproduced"  # its slope is shown to be above -25 per step
+    assert out["diff"].verdict == "reproduced" and math.isclose(out["diff"].main.difference, 100, abs_tol=1e-9)
+    # the same degradation for both: less influenced is refuted
+    same = frame({(s, m): {"auc": HIGH - 100 * i + (NOISY_A - 11.2 if m == "m" else 0)}
+                  for i, s in enumerate(settings) for m in ("m", "b")})
+    assert evaluate(same, [diff])["diff"].verdict == "not reproduced"
+
+
+def test_spread_is_brown_forsythe():
+    tight = np.array([500.0, 499, 500, 498, 500, 500])
+    wide = np.array([500.0, 200, 350, 100, 480, 60])
+    df = frame({("s", "m"): {"final_eval": tight}, ("s", "b"): {"final_eval": wide}})
+    c = claim("var", kind="spread", metric="final_eval", direction="less", margin=25.0)
+    r = evaluate(df, [c])["var"]
+    da, db = np.abs(tight - np.median(tight)), np.abs(wide - np.median(wide))
+    assert math.isclose(r.main.p_for, st.ttest_ind(da, db, equal_var=False, alternative="less").pvalue)
+    assert r.verdict == "reproduced"
+
+
+def test_censored_episodes_to_solved():
+    fast = np.array([40.0, 55, 60, 48, 52])
+    never = np.full(5, np.nan)
+    df = frame({("s", "m"): {"episodes_to_solved": fast}, ("s", "b"): {"episodes_to_solved": never}})
+    c = claim("ep", metric="episodes_to_solved", direction="less")
+    r = evaluate(df, [c])["ep"]
+    assert r.main.test == "mann-whitney" and r.main.poi == 1.0 and r.verdict == "reproduced"
+    assert "reached 5/5 vs 0/5" in r.detail
+
+
+def test_at_least_rule():
+    assert claim_verdict(["reproduced"] * 4 + ["not reproduced"], 4) == "reproduced"
+    assert claim_verdict(["reproduced"] * 3 + ["not reproduced"] * 2, 4) == "not reproduced"
+    assert claim_verdict(["reproduced"] * 3 + ["not reproduced", "inconclusive"], 4) == "inconclusive"
+    assert claim_verdict(["reproduced", "not run"], 1) == "not run"
+    settings = [f"p{i}" for i in range(5)]
+    spec = {(s, "m"): {"eval_return": HIGH} for s in settings} | {(s, "b"): {"eval_return": LOW} for s in settings}
+    spec[("p4", "m")] = {"eval_return": LOW - 40}
+    c = claim("maj", settings=tuple(settings), metric="eval_return", at_least=4, margin=10.0)
+    r = evaluate(frame(spec), [c])["maj"]
+    assert r.verdict == "reproduced" and [t.verdict for t in r.tests].count("not reproduced") == 1
+    assert "4/5 tests reproduced" in r.detail
+
+
+def test_holm_family_counts_a_shared_test_once():
+    df = frame({("s", "m"): {"final": HIGH}, ("s", "b"): {"final": HIGH - 6 + NOISY_A - 11.2},
+                ("s", "c"): {"final": HIGH + NOISY_B - 11.0}})  # c: no real difference, the larger p
+    one = evaluate(df, [claim("f-a"), claim("f-z", baselines=("c",))])  # family "f": 2 tests
+    shared = evaluate(df, [claim("f-a"), claim("f-z", baselines=("c",)), claim("f-again", baselines=("b", "c"))])
+    assert math.isclose(one["f-a"].main.p_for_adj, shared["f-a"].main.p_for_adj)  # still a family of 2 tests
+    alone = evaluate(df, [claim("f-a"), claim("g-z", baselines=("c",))])  # "g" is another family
+    assert math.isclose(2 * alone["f-a"].main.p_for_adj, one["f-a"].main.p_for_adj)  # the smallest of 2: Holm x2
+
+
+def test_missing_runs_are_not_run_and_stay_out_of_the_family():
+    df = frame({("s", "m"): {"final": HIGH}, ("s", "b"): {"final": LOW}})
+    out = evaluate(df, [claim("a"), claim("gone", settings=("elsewhere",))])
+    assert out["gone"].verdict == "not run" and "no runs of m in elsewhere" in out["gone"].detail
+    assert math.isclose(out["a"].main.p_for_adj, out["a"].main.p_for)
+    one_seed = frame({("s", "m"): {"final": HIGH[:1]}, ("s", "b"): {"final": LOW[:1]}})
+    assert evaluate(one_seed, [claim("a")])["a"].verdict == "not run"
+
+
+def test_shipped_registry_on_empty_table_is_not_run_and_renders():
+    df = pd.DataFrame(columns=["setting", "method", "seed", "final_eval"])
+    results = C.evaluate_claims(df, n_boot=10)
+    assert {r.verdict for r in results} == {"not run"}
+    text = C.verdict_markdown(results)
+    assert len(text.splitlines()) == len(results) + 2 and "protocol" in text.splitlines()[0]
+
+
+def test_results_frame_has_one_row_per_test():
+    settings = [f"p{i}" for i in range(5)]
+    spec = {(s, "m"): {"eval_return": HIGH} for s in settings} | {(s, "b"): {"eval_return": LOW} for s in settings}
+    results = C.evaluate_claims(frame(spec), [claim("maj", settings=tuple(settings), metric="eval_return",
+                                                     at_least=4)], n_boot=0)
+    out = C.results_frame(results)
+    assert len(out) == 5 and set(out["claim_verdict"]) == {"reproduced"} and out["p_for_holm"].notna().all()
     with pytest.raises(ValueError, match="more than one row"):
-        C.evaluate_claims(pd.concat([df, df]), c, n_boot=10)
-    with pytest.raises(ValueError, match="lacks column"):
-        C.evaluate_claims(df.drop(columns="seed"), c, n_boot=10)
-    t = C.evaluate_claims(df, c, n_boot=N_BOOT)
-    assert t.equals(C.evaluate_claims(df, c, n_boot=N_BOOT))   # deterministic
-    missing = C.evaluate_claims(df, [claim("j", "s", metric="jump_start")], n_boot=10)
-    assert missing.loc[0, "verdict"] == "not run" and "jump_start" in missing.loc[0, "detail"]
-
-
-def test_one_seed_per_side_is_never_a_verdict():
-    # a single seed makes the bootstrap CI a point: even a clear loss is only inconclusive
-    df = frame({("s", "m"): {"final": LOW[:1]}, ("s", "b"): {"final": HIGH[:1]}})
-    out = evaluate(df, [claim("one")])
-    assert out.loc["one", "verdict"] == "inconclusive"
-    df = frame({("s", "m"): {"final": LOW}, ("s", "b"): {"final": HIGH}})
-    assert evaluate(df, [claim("five")]).loc["five", "verdict"] == "not reproduced"
+        C.evaluate_claims(pd.concat([frame(spec)] * 2), n_boot=0)

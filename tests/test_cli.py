@@ -38,6 +38,8 @@ def test_dry_run_prints_the_grid_and_writes_nothing(tmp_path):
     (["run", "nosuch"], "unknown suite 'nosuch'; available: "),
     (["run", "normal", "--seeds", "0"], "must be a positive integer"),
     (["run", "normal", "--episodes", "1.5"], "must be a positive integer"),
+    (["run", "normal", "--seeds", "many"], "must be a positive integer or 'auto'"),
+    (["run", "normal", "--seeds", "auto", "--max-seeds", "1"], "must be at least 2"),
     (["report", "no/such/dir"], "no such run folder"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
@@ -147,6 +149,32 @@ def test_smoke_run_end_to_end(tmp_path):
     assert board.returncode == 0, board.stderr
     assert "| 1 |" in (tmp_path / "board" / "leaderboard.md").read_text()
     assert (tmp_path / "board" / "leaderboard.csv").exists() and (tmp_path / "board" / "leaderboard.html").exists()
+
+
+def test_adaptive_seeds_end_to_end(tmp_path):
+    """--seeds auto on a real local Ray: rounds of seeds, the report names the rounds, resume is a no-op."""
+    run_dir = tmp_path / "run"
+    args = ["run", "sparse_reward", "--smoke", "--seeds", "auto", "--round-seeds", "2", "--max-seeds", "4",
+            "--num-cpus", "2"]
+    dry = cli(*args, "--dry-run")
+    assert dry.returncode == 0 and "rounds at [2, 4] seeds (pocock alpha spending)" in dry.stdout, dry.stderr
+    out = cli(*args, "--out", str(run_dir))
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "round 1/2: 15 arms at 2 seeds, 30 trials to run" in out.stdout
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["plan"]["seeds"] == "auto" and manifest["adaptive"]["looks"] == [2, 4]
+    rounds = manifest["adaptive"]["rounds"]
+    records = pd.read_parquet(run_dir / "records.parquet")
+    for r in rounds:  # every arm a round ran has that round's seeds
+        for arm in r["arms"]:
+            setting, method = arm.split("/")
+            got = records[(records["setting"] == setting) & (records["method"] == method)]["seed"]
+            assert set(got) >= set(range(r["seeds"])), arm
+    report = (run_dir / "report" / "report.md").read_text()
+    assert "pocock alpha spending" in report and "| decided |" in report
+    again = cli("run", "sparse_reward", "--resume", str(run_dir), "--num-cpus", "2", "--no-report")
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "round 1/2: 15 arms at 2 seeds, 0 trials to run" in again.stdout
 
 
 def test_unreachable_cluster_is_one_line_and_writes_nothing(tmp_path):

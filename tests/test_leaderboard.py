@@ -2,7 +2,8 @@ import numpy as np
 import pandas as pd
 
 from suites.analysis.html import markdown_to_html
-from suites.analysis.leaderboard import bootstrap_ranks, leaderboard, to_markdown
+from suites.analysis.leaderboard import bootstrap_ranks, collect, leaderboard, to_markdown
+from suites.store import runs
 
 
 def test_bootstrap_ranks_share_ties_and_order_clear_winners():
@@ -31,3 +32,25 @@ def test_markdown_to_html_subset():
     assert "<h1>T</h1>" in page and "<strong>bold</strong>" in page and "<code>x</code>" in page
     assert "<th>a</th>" in page and "<td>2</td>" in page and '<img src="f.png"' in page and "<li>item</li>" in page
     assert "---" not in page
+
+
+def test_a_learners_checkpoints_are_not_ranked_as_a_fixed_policy(tmp_path):
+    """One run folder with PPO's training and greedy checkpoints, the expert's evaluations and PPO's
+    noise rollouts: one row per (setting, method, seed), each from its own kind of rows."""
+    base = {"suite": "s", "seed": 0, "length": 10, "agent_return": 0.0, "knowledge_share": 0.0, "wall_time": 1.0}
+    rows = [{"setting": "cartpole", "method": "ppo", "phase": "train", "after_episode": 0, "episode": e,
+             "env_steps": 10 * e, "true_return": 100.0} for e in range(1, 61)]
+    rows += [{"setting": "cartpole", "method": "ppo", "phase": "eval", "after_episode": a, "episode": k,
+              "env_steps": 10 * a, "true_return": 500.0} for a in (50, 60) for k in range(1, 11)]
+    rows += [{"setting": "cartpole", "method": "expert", "phase": "eval", "after_episode": 0, "episode": k,
+              "env_steps": 500 * k, "true_return": 480.0} for k in range(1, 6)]
+    rows += [{"setting": "cartpole_phi0.10", "method": "ppo", "phase": "eval", "after_episode": 60, "episode": k,
+              "env_steps": 50 * k, "true_return": 50.0} for k in range(1, 4)]
+    runs.write_manifest(tmp_path, {"run_format": runs.RUN_FORMAT, "suite": {"name": "s", "settings": [
+        {"name": "cartpole", "task": "cartpole", "noise": [0.1]}]}})
+    pd.DataFrame([{**base, **r} for r in rows], columns=runs.COLUMNS).to_parquet(tmp_path / "records.parquet")
+    per_seed, costs = collect([tmp_path])
+    final = per_seed.set_index(["setting", "method"])["final"]
+    assert final.to_dict() == {("cartpole", "ppo"): 100.0, ("cartpole", "expert"): 480.0,
+                               ("cartpole_phi0.10", "ppo"): 50.0}
+    assert costs[("cartpole", "ppo")]["env_steps"] == 600  # the training's steps; checkpoints add none

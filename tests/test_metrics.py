@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pandas as pd
 
 from suites.analysis import metrics
 
@@ -21,3 +22,32 @@ def test_episodes_to_threshold_and_censoring():
 
 def test_moving_average():
     np.testing.assert_allclose(metrics.moving_average([1, 2, 3, 4], 2), [1, 1.5, 2.5, 3.5])
+
+
+def _curve(method, seed, returns):
+    return [{"method": method, "seed": seed, "phase": "train", "after_episode": 0, "episode": e, "true_return": r,
+             "length": 10, "knowledge_share": 0.0, "env_steps": 10 * e, "wall_time": 0.1 * e}
+            for e, r in enumerate(returns, start=1)]
+
+
+def _checkpoint(method, seed, after, returns):
+    return [{"method": method, "seed": seed, "phase": "eval", "after_episode": after, "episode": k, "true_return": r}
+            for k, r in enumerate(returns, start=1)]
+
+
+def test_final_eval_is_the_greedy_return_of_the_checkpoint_after_the_last_episode():
+    train = pd.DataFrame(_curve("ppo", 0, np.arange(120.0)) + _curve("ppo", 1, np.ones(120)))
+    checkpoints = pd.DataFrame(_checkpoint("ppo", 0, 50, [10.0, 20.0]) + _checkpoint("ppo", 0, 100, [30.0, 40.0])
+                               + _checkpoint("ppo", 0, 120, [450.0, 500.0]) + _checkpoint("ppo", 1, 50, [7.0]))
+    per_seed = metrics.per_seed_metrics(train, 475, checkpoints).set_index("seed")
+    assert per_seed.loc[0, "final_eval"] == 475.0  # the last checkpoint's mean, not the earlier ones
+    assert per_seed.loc[0, "final"] == np.mean(np.arange(70.0, 120.0))  # the training window is unchanged
+    assert math.isnan(per_seed.loc[1, "final_eval"])  # no checkpoint after its last episode
+    assert math.isnan(metrics.per_seed_metrics(train, 475)["final_eval"].iloc[0])  # records without any
+
+
+def test_a_fixed_policys_final_eval_is_its_evaluation_return():
+    evals = pd.DataFrame({"setting": "s", "method": "expert", "seed": [0, 0, 1], "true_return": [500.0, 480, 300]})
+    out = metrics.per_seed_evals(evals).set_index("seed")
+    assert out.loc[0, "final_eval"] == out.loc[0, "eval_return"] == 490.0 and out.loc[1, "final_eval"] == 300.0
+    assert "final_eval" in metrics.per_seed_evals(evals.iloc[:0]).columns

@@ -4,6 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from suites.definition import protocol
+from suites.store import phases
 from suites.store import runs as results
 from suites.store.knowledge import ArtifactError
 from suites.definition.registry import load_suite
@@ -36,12 +38,22 @@ def seed_file(run_dir, spec, seed=None):
 def test_trial_writes_tidy_records(prepared, method):
     spec = spec_for(prepared, method)
     summary = run_trial(spec)
-    frame = pd.read_parquet(seed_file(prepared[0], spec))
-    assert list(frame.columns) == results.COLUMNS
-    assert (frame["method"] == method).all() and (frame["setting"] == "cartpole").all()
+    records = pd.read_parquet(seed_file(prepared[0], spec))
+    assert list(records.columns) == results.COLUMNS
+    assert (records["method"] == method).all() and (records["setting"] == "cartpole").all()
+    checkpoints = phases.checkpoint_rows(records, "cartpole")
+    frame = records.drop(checkpoints.index)  # the trial's own episodes: training, or a fixed policy's evaluation
+    assert (frame["after_episode"] == 0).all()
     assert frame["episode"].tolist() == list(range(1, len(frame) + 1))
     assert np.all(np.diff(frame["env_steps"]) == frame["length"].iloc[1:].to_numpy())
     assert summary["episodes"] == len(frame)
+    if method in ("expert", "knowledge"):
+        assert checkpoints.empty  # nothing trains, so nothing is evaluated at checkpoints
+    else:  # 15 training episodes: one checkpoint, after the last
+        assert (checkpoints["after_episode"] == 15).all()
+        assert checkpoints["episode"].tolist() == list(range(1, protocol.EVAL_EPISODES + 1))
+        assert (checkpoints["env_steps"] == frame["env_steps"].iloc[-1]).all()
+        assert (checkpoints["true_return"] == checkpoints["agent_return"]).all()
     if method == "rlbnk_switch":
         assert frame["knowledge_share"].between(0, 1).all() and frame["knowledge_share"].max() > 0
     if method == "knowledge":
@@ -59,6 +71,7 @@ def test_same_seed_gives_identical_records(prepared, tmp_path):
         run_trial(spec)
         frames.append(pd.read_parquet(seed_file(tmp_path / name, spec)))
     keep = [c for c in results.COLUMNS if c not in results.WALL_TIME_COLUMNS]
+    assert len(phases.checkpoint_rows(frames[0], "cartpole")) == protocol.EVAL_EPISODES  # greedy ones included
     pd.testing.assert_frame_equal(frames[0][keep], frames[1][keep])
 
 
@@ -128,10 +141,12 @@ def test_noise_setting_adds_evaluation_rows_per_phi(tmp_path):
     spec = planned("noise", tmp_path, method="rlbnk_concat")[0]
     run_trial(spec)
     frame = pd.read_parquet(seed_file(tmp_path, spec))
-    evals = frame[frame["phase"] == "eval"]
+    evals = phases.noise_rows(frame, spec["setting"])
     assert sorted(evals["setting"].unique()) == [f"noise_phi{p:.2f}" for p in (0.1, 0.2, 0.3, 0.4, 0.5)]
     assert (evals.groupby("setting").size() == spec["setting"]["noise_rollouts"]).all()
+    assert (evals["after_episode"] == spec["episodes"]).all()  # the trained policy: after the last episode
     assert (frame[frame["phase"] == "train"]["setting"] == "noise").all()
+    assert len(phases.checkpoint_rows(frame, "noise")) == protocol.EVAL_EPISODES
 
 
 @pytest.mark.slow
@@ -170,9 +185,11 @@ BLOCK_CASES += [("normal", "cartpole", "rlbnk_switch", AUTHORS), ("normal", "cat
 
 
 @pytest.mark.parametrize("suite,setting,method,params", BLOCK_CASES)
-def test_a_seeds_records_do_not_depend_on_its_block(suite, setting, method, params, tmp_path):
+def test_a_seeds_records_do_not_depend_on_its_block(suite, setting, method, params, tmp_path, monkeypatch):
     """Seed 3 run alone, in the block {0, 1, 2, 3} and in {3, 7, 8, 9}: byte-identical records (wall
-    time aside), for every learner, wrapper and evaluation the trials run."""
+    time aside), for every learner, wrapper and evaluation the trials run (greedy checkpoints every
+    5 episodes here, so some fall mid-training, while the other seeds of the block still learn)."""
+    monkeypatch.setattr(protocol, "EVAL_EVERY", 5)
     frames = []
     for name, seeds in (("alone", [3]), ("low", [0, 1, 2, 3]), ("high", [3, 7, 8, 9])):
         run_dir = tmp_path / name
@@ -185,5 +202,10 @@ def test_a_seeds_records_do_not_depend_on_its_block(suite, setting, method, para
         frames.append(pd.read_parquet(seed_file(run_dir, spec, 3)))
     keep = [c for c in results.COLUMNS if c not in results.WALL_TIME_COLUMNS]
     assert len(frames[0]) > 0 and (frames[0]["seed"] == 3).all()
+    checkpoints = phases.checkpoint_rows(frames[0], setting)
+    if method not in ("bc", "expert", "knowledge"):  # the comparison covers the greedy evaluations
+        assert checkpoints["after_episode"].unique().tolist() == protocol.checkpoints(spec["episodes"])
+    else:
+        assert checkpoints.empty
     for other in frames[1:]:
         pd.testing.assert_frame_equal(other[keep], frames[0][keep], check_exact=True)

@@ -2,7 +2,8 @@
 code change (or a machine, or a library version) change what the methods learn?
 
 ``python -m suites compare RUN_A RUN_B`` scores each (setting, method) learning curve per seed with
-the protocol's metrics (final: last 50 episodes; AUC: mean return over all episodes) and tests run A
+the protocol's metrics (final: last 50 episodes; AUC: mean return over all episodes; final_eval: the
+greedy return at the last checkpoint, where both runs recorded checkpoints) and tests run A
 against run B with Welch's t-test and the Mann-Whitney U test (two-sided, unpaired: the runs' seeds
 are independent draws even when they share numbers). Both tests are reported, uncorrected, per row:
 a small p-value says the two runs differ there; a large one is no proof that they are equal, so the
@@ -20,17 +21,17 @@ from scipy import stats as sps
 from suites.analysis.metrics import per_seed_metrics
 from suites.analysis.stats import welch_df, welch_t
 from suites.analysis.tables import markdown_table
+from suites.store.phases import checkpoint_rows, training_rows
 from suites.store.runs import read_records
 
-METRICS = ("final", "auc")
+METRICS = ("final", "auc", "final_eval")
 
 
 def _per_seed(run_dir: Path) -> pd.DataFrame:
     records = read_records(run_dir)
-    train = records[records["phase"] == "train"]
     frames = []
-    for setting, rows in train.groupby("setting", sort=True):
-        per_seed = per_seed_metrics(rows, solved=np.inf)
+    for setting in sorted(records.loc[records["phase"] == "train", "setting"].unique()):
+        per_seed = per_seed_metrics(training_rows(records, setting), np.inf, checkpoint_rows(records, setting))
         per_seed.insert(0, "setting", setting)
         frames.append(per_seed)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
@@ -45,7 +46,9 @@ def compare_runs(run_a: Path, run_b: Path) -> pd.DataFrame:
         xa = a[(a["setting"] == setting) & (a["method"] == method)]
         xb = b[(b["setting"] == setting) & (b["method"] == method)]
         for metric in METRICS:
-            va, vb = xa[metric].to_numpy(float), xb[metric].to_numpy(float)
+            va, vb = xa[metric].dropna().to_numpy(float), xb[metric].dropna().to_numpy(float)
+            if not (len(va) and len(vb)):  # e.g. final_eval of a run recorded before the checkpoints
+                continue
             diff = float(va.mean() - vb.mean())
             _, p_t = welch_t(va, vb)  # NaN with < 2 seeds a side; exact when both sides are constant
             var = va.var(ddof=1) / len(va) + vb.var(ddof=1) / len(vb) if min(len(va), len(vb)) > 1 else np.nan

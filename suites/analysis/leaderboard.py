@@ -21,6 +21,7 @@ from suites.analysis.metrics import per_seed_evals, per_seed_metrics
 from suites.analysis.tables import markdown_table
 from suites.definition.protocol import FINAL_EPISODES
 from suites.definition.registry import TRAINING_LEARNERS, load_methods, load_tasks, noise_names
+from suites.store.phases import fixed_policy_rows, noise_rows, training_rows
 from suites.store.runs import RunDirError, read_manifest, read_records
 
 N_BOOT = 2000
@@ -36,20 +37,21 @@ def collect(run_dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
         records = read_records(run_dir)
         machine = manifest.get("machine", {})
         for setting in manifest["suite"]["settings"]:
-            names = [setting["name"]] + noise_names(setting)
-            for name in names:
-                sub = records[records["setting"] == name]
-                if sub.empty:
-                    continue
-                train, evals = sub[sub["phase"] == "train"], sub[sub["phase"] == "eval"]
-                per = pd.concat([per_seed_metrics(train, tasks[setting["task"]].solved_return).assign(setting=name),
-                                 per_seed_evals(evals)], ignore_index=True)
-                per["run"] = str(run_dir)
+            name = setting["name"]
+            # learners by their training curve, fixed policies by their evaluations, each noise level
+            # by its rollouts (a learner's greedy checkpoints are not ranked here)
+            parts = [per_seed_metrics(training_rows(records, name), tasks[setting["task"]].solved_return)
+                     .assign(setting=name),
+                     per_seed_evals(fixed_policy_rows(records, name)), per_seed_evals(noise_rows(records, setting))]
+            parts = [part for part in parts if len(part)]
+            if parts:
+                per = pd.concat(parts, ignore_index=True).assign(run=str(run_dir))
                 frames.append(per[["setting", "method", "seed", "final", "run"]])
-                for method, g in sub.groupby("method"):
+            for shown in [name] + noise_names(setting):
+                for method, g in records[records["setting"] == shown].groupby("method"):
                     info = methods.get(method)
                     uses_demos = info is not None and (info.needs_demos)
-                    costs[(name, method)] = {
+                    costs[(shown, method)] = {
                         "env_steps": int(g.groupby("seed")["env_steps"].max().sum()),
                         "wall_time_s": float(g.groupby("seed")["wall_time"].max().sum()),
                         "machine": f"{machine.get('processor', '?')} x{machine.get('cpus', '?')}",

@@ -44,8 +44,14 @@ def moving_average(returns: np.ndarray, window: int) -> np.ndarray:
     return (csum[idx] - csum[lo]) / (idx - lo)
 
 
-def per_seed_metrics(train: pd.DataFrame, solved: float) -> pd.DataFrame:
-    """One row per (method, seed) of learning curves: jump-start, final, AUC, episodes to solved."""
+def per_seed_metrics(train: pd.DataFrame, solved: float, checkpoints: pd.DataFrame | None = None) -> pd.DataFrame:
+    """One row per (method, seed) of learning curves: jump-start, final, AUC, episodes to solved, and
+    ``final_eval``: the mean greedy return of the seed's checkpoint after its last training episode
+    (``checkpoints``: the setting's checkpoint rows; NaN for a seed without that checkpoint, e.g. a
+    run recorded before the checkpoints)."""
+    greedy = pd.Series(dtype=float)
+    if checkpoints is not None and len(checkpoints):
+        greedy = checkpoints.groupby(["method", "seed", "after_episode"])["true_return"].mean()
     rows = []
     for (method, seed), run in train.groupby(["method", "seed"], sort=True):
         returns = run.sort_values("episode")["true_return"].to_numpy()
@@ -58,6 +64,7 @@ def per_seed_metrics(train: pd.DataFrame, solved: float) -> pd.DataFrame:
             "final": final_performance(returns),
             "auc": float(returns.mean()),
             "episodes_to_solved": episodes_to_threshold(returns, solved),
+            "final_eval": float(greedy.get((method, seed, int(run["episode"].max())), np.nan)),
             "knowledge_share": float(np.average(run["knowledge_share"], weights=run["length"])),
             "env_steps": int(run["env_steps"].max()),
             "steps_per_s": float(run["env_steps"].max() / wall) if wall > 0 else float("nan"),
@@ -65,16 +72,20 @@ def per_seed_metrics(train: pd.DataFrame, solved: float) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+EVAL_COLUMNS = ["setting", "method", "seed", "eval_return", "jump_start", "final", "auc", "final_eval"]
+
+
 def per_seed_evals(evals: pd.DataFrame) -> pd.DataFrame:
     """One row per (setting, method, seed) of fixed-policy or noise evaluations: their mean return.
 
-    A flat line has no learning curve, so its jump-start, final and AUC are all that mean, which lets
-    claims compare learners with fixed policies (e.g. Imitation) on the same metric.
+    A flat line has no learning curve, so its jump-start, final, AUC and final greedy evaluation are
+    all that mean, which lets claims compare learners with fixed policies (e.g. Imitation) on the
+    same metric; ``final_eval`` is the like-for-like one (both greedy evaluation returns).
     """
     if evals.empty:
-        return pd.DataFrame(columns=["setting", "method", "seed", "eval_return"])
+        return pd.DataFrame(columns=EVAL_COLUMNS)
     g = evals.groupby(["setting", "method", "seed"], sort=True)["true_return"].mean().rename("eval_return")
     out = g.reset_index()
-    for col in ("jump_start", "final", "auc"):
+    for col in ("jump_start", "final", "auc", "final_eval"):
         out[col] = out["eval_return"]
-    return out
+    return out[EVAL_COLUMNS]

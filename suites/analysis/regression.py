@@ -26,6 +26,7 @@ from scipy import stats
 
 from suites.analysis.metrics import per_seed_metrics
 from suites.definition.registry import CONFIG_DIR, load_suite, load_tasks
+from suites.store.phases import training_rows
 from suites.store.runs import read_manifest, read_records, trial_id, trial_info
 
 GATE_FILE = CONFIG_DIR / "gate.toml"
@@ -102,8 +103,7 @@ def gate_metrics(run_dir: Path) -> pd.DataFrame:
     suite = load_suite("gate", GATE_FILE)
     frames = []
     for setting in suite.settings:
-        sub = records[(records["setting"] == setting.name) & (records["phase"] == "train")]
-        per_seed = per_seed_metrics(sub, tasks[setting.task].solved_return)
+        per_seed = per_seed_metrics(training_rows(records, setting.name), tasks[setting.task].solved_return)
         per_seed.insert(0, "setting", setting.name)
         infos = [trial_info(run_dir, trial_id(setting.name, m, s)) for m, s in zip(per_seed["method"], per_seed["seed"])]
         per_seed["calibration"] = [calibration_rate(info) for info in infos]

@@ -13,16 +13,20 @@ from pathlib import Path
 
 import pandas as pd
 
-from suites.analysis.claims import VERDICTS, evaluate_claims, verdict_markdown
+from suites.analysis.claims import VERDICTS, evaluate_claims, results_frame, sequential_claims, verdict_markdown
 from suites.analysis.figures import SMOOTH, group_figure, label, method_colors
 from suites.analysis.html import markdown_to_html
+from suites.analysis.improvement import poi_figure
 from suites.analysis.metrics import per_seed_evals, per_seed_metrics
+from suites.analysis.per_seed import per_seed_table
 from suites.analysis.report_stats import metric_table, pairwise_table
 from suites.analysis.tables import frame_table, markdown_table
 from suites.definition.claims import load_claims
-from suites.definition.protocol import FINAL_EPISODES, JUMP_START_EPISODES, SOLVED_WINDOW, SOLVED_WITHIN
-from suites.definition.registry import load_methods, load_tasks, noise_names, noise_setting_name
+from suites.definition.protocol import (EVAL_EPISODES, FINAL_EPISODES, JUMP_START_EPISODES, SOLVED_WINDOW,
+                                        SOLVED_WITHIN)
+from suites.definition.registry import load_methods, load_tasks, noise_setting_name
 from suites.store.knowledge import load_knowledge
+from suites.store.phases import checkpoint_rows, fixed_policy_rows, noise_rows, training_rows
 from suites.store.runs import manifest_sha256, read_manifest, read_records
 
 
@@ -33,19 +37,24 @@ def _mean_std(values: pd.Series, digits: int = 1) -> str:
     return f"{values.mean():.{digits}f} ± {values.std(ddof=0):.{digits}f}"
 
 
-def summary_table(per_seed: pd.DataFrame, evals: pd.DataFrame, methods: dict, solved: float) -> str:
+def summary_table(per_seed: pd.DataFrame, fixed: pd.DataFrame, methods: dict, solved: float) -> str:
+    """Learners (``per_seed``: per_seed_metrics) and fixed policies (``fixed``: their evaluation rows);
+    the greedy column is a learner's last checkpoint and a fixed policy's evaluation, like for like."""
     header = ["method", "episodes", f"jump-start (first {JUMP_START_EPISODES})", f"final (last {FINAL_EPISODES})",
-              f"episodes to {solved:g} ({SOLVED_WINDOW}-ep. mean)", "knowledge share", "env steps/s"]
+              f"final greedy ({EVAL_EPISODES}-ep. checkpoint)", f"episodes to {solved:g} ({SOLVED_WINDOW}-ep. mean)",
+              "knowledge share", "env steps/s"]
     rows = []
     for method, g in per_seed.groupby("method", sort=False):
         reached = g["episodes_to_solved"].notna().sum()
         rows.append([label(methods, method), int(g["episodes"].max()), _mean_std(g["jump_start"]),
-                     _mean_std(g["final"]), f"{_mean_std(g['episodes_to_solved'], 0)} (reached {reached}/{len(g)})",
+                     _mean_std(g["final"]), _mean_std(g["final_eval"]),
+                     f"{_mean_std(g['episodes_to_solved'], 0)} (reached {reached}/{len(g)})",
                      f"{g['knowledge_share'].mean():.1%}", f"{g['steps_per_s'].mean():,.0f}"])
-    for method, g in evals.groupby("method", sort=False):
+    for method, g in fixed.groupby("method", sort=False):
         per_seed_mean = g.groupby("seed")["true_return"].mean()
         rows.append([f"{label(methods, method)} (fixed policy)", f"{len(g)} evaluated", _mean_std(per_seed_mean),
-                     _mean_std(per_seed_mean), "-", f"{g['knowledge_share'].mean():.0%}", "-"])
+                     _mean_std(per_seed_mean), _mean_std(per_seed_mean), "-", f"{g['knowledge_share'].mean():.0%}",
+                     "-"])
     return markdown_table(header, rows)
 
 
@@ -129,16 +138,36 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
     return lines
 
 
-def claim_verdicts(per_seed: pd.DataFrame, claims: list | None = None) -> pd.DataFrame:
-    """Verdicts of every registered claim; each figure (id prefix) is its own Holm family."""
-    claims = load_claims() if claims is None else claims
-    cols = ["setting", "method", "seed"]
-    frame = per_seed.dropna(subset=["seed"]) if len(per_seed) else pd.DataFrame(columns=cols)
-    families: dict[str, list] = {}
-    for claim in claims:
-        families.setdefault(claim.id.split("-")[0], []).append(claim)
-    tables = [evaluate_claims(frame, family) for family in families.values()]
-    return pd.concat(tables, ignore_index=True)
+def claim_results(records: pd.DataFrame, manifest: dict, claims: list, tasks: dict) -> list:
+    """Every registered claim on the run: one look at each claim's alpha, or for an adaptive run the
+    replay of its looks with alpha spending (the runner decided its rounds with the same function)."""
+    solved = {name: t.solved_return for name, t in tasks.items()}
+    table = per_seed_table(records, manifest["suite"]["settings"], solved)
+    adaptive = manifest.get("adaptive")
+    if adaptive:
+        return sequential_claims(table, claims, adaptive["looks"], adaptive["spending"])[0]
+    return evaluate_claims(table, claims)
+
+
+def claims_lines(results: list, manifest: dict) -> list[str]:
+    ran = [r for r in results if r.verdict != "not run"]
+    adaptive = manifest.get("adaptive")
+    counts = ", ".join(f"{sum(r.verdict == v for r in ran)} {v}" for v in VERDICTS if v != "not run")
+    how = ("Each claim of the paper's section 5 (`suites/config/claims.toml`) is tested as its sentence reads: "
+           "superiority for 'outperforms', non-inferiority with a margin for 'at least as well' and 'near "
+           "optimal', TOST for 'comparable', a slope difference for 'less influenced', and a stated count of "
+           "tests for 'almost all'. Each claim names its protocol: the training curve (sampling policy) for "
+           "learning-curve claims, greedy evaluation for final policies and anything compared with a fixed "
+           "policy. Holm's correction runs within each figure twice: for the claims (reproduced) and against them "
+           "(not reproduced), at the same level, so both verdicts carry the same error rate.")
+    if adaptive:
+        rounds = adaptive.get("rounds") or []
+        how += (f" Seeds were added adaptively: looks at {adaptive['looks']} seeds, {adaptive['spending']} alpha "
+                f"spending (Lan-DeMets), {len(rounds)} round(s) run; a claim's verdict is the one of the look that "
+                "decided it.")
+    return ["## Claims", "", how, "",
+            f"{len(ran)} of {len(results)} claims are covered by this run: {counts}.", "",
+            verdict_markdown(ran, adaptive=bool(adaptive)) if ran else "(no claim is covered by this run)", ""]
 
 
 # The README's results table: (setting, metric, row label) x methods, mean ± std over seeds.
@@ -225,15 +254,15 @@ def make_report(run_dir: Path, log=print) -> Path:
         for setting in settings:
             name = setting["name"]
             task = tasks[setting["task"]]
-            sub = records[records["setting"] == name]
-            train, evals = sub[sub["phase"] == "train"], sub[sub["phase"] == "eval"]
-            per_seed = per_seed_metrics(train, task.solved_return)
+            fixed = fixed_policy_rows(records, name)  # a learner's checkpoints are in its per-seed final_eval
+            per_seed = per_seed_metrics(training_rows(records, name), task.solved_return,
+                                        checkpoint_rows(records, name))
             per_seed.insert(0, "setting", name)
-            all_metrics += [per_seed, per_seed_evals(evals)]
+            all_metrics += [per_seed, per_seed_evals(fixed)]
             lines += [f"### Setting `{name}` ({setting.get('figure', '')})", "", describe_setting(setting), "",
-                      summary_table(per_seed, evals, methods, task.solved_return), ""]
+                      summary_table(per_seed, fixed, methods, task.solved_return), ""]
             if setting.get("noise"):
-                noisy = records[records["setting"].isin(noise_names(setting)) & (records["phase"] == "eval")]
+                noisy = noise_rows(records, setting)
                 all_metrics.append(per_seed_evals(noisy))
                 lines += [f"Return under observation noise ({setting['noise_rollouts']} rollouts per trained "
                           "policy and Phi; mean ± std over all rollouts of all seeds):", "",
@@ -255,21 +284,21 @@ def make_report(run_dir: Path, log=print) -> Path:
             lines += knowledge_section(run_dir, manifest, name, methods)
     table = pd.concat(all_metrics, ignore_index=True) if all_metrics else pd.DataFrame()
     table.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
+    poi = poi_figure(table, out, methods, [s["name"] for s in suite["settings"]]) if len(table) else None
+    if poi:
+        lines += ["## Probability of improvement over PPO", "", f"![P(X > PPO)]({poi})", "",
+                  "P(X > PPO): the chance that a random seed of method X ends above a random seed of PPO (ties "
+                  "count half), on each seed's final return (greedy evaluation where the run has it; a fixed "
+                  "policy's evaluation mean), with 95% stratified bootstrap CIs over seeds; an interval clear of "
+                  "the 0.5 line means X beats (right) or trails (left) PPO in that setting.", ""]
     headline = headline_markdown(table, manifest, manifest_sha256(run_dir), methods)
     if headline:
         (out / "headline.md").write_text(headline)
-    verdicts = claim_verdicts(table, claims)
-    verdicts.to_csv(out / "claims.csv", index=False, float_format="%.6g")
-    ran = verdicts[verdicts["verdict"] != "not run"]
-    claims_lines = ["## Claims", "",
-                    "Each claim of the paper's section 5 (`suites/config/claims.toml`) tested on this run: one-sided "
-                    "Welch t-test (or a censoring-aware Mann-Whitney test for episodes-to-solved), Holm-corrected "
-                    "within each figure, 95% bootstrap CI of the difference (fixed seed). "
-                    f"{len(ran)} of {len(verdicts)} claims are covered by this run; "
-                    + ", ".join(f"{(ran['verdict'] == v).sum()} {v}" for v in VERDICTS if v != "not run") + ".", "",
-                    verdict_markdown(ran) if len(ran) else "(no claim is covered by this run)", ""]
+    results = claim_results(records, manifest, claims, tasks)
+    results_frame(results).to_csv(out / "claims.csv", index=False, float_format="%.6g")
+    claims_text = claims_lines(results, manifest)
     at = lines.index("## " + next(iter(groups))) if groups else len(lines)
-    lines[at:at] = claims_lines
+    lines[at:at] = claims_text
     text = "\n".join(lines) + "\n"
     (out / "report.md").write_text(text)
     (out / "report.html").write_text(markdown_to_html(text, title=f"RLBNK suite report: {suite['name']}"))

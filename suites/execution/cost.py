@@ -1,7 +1,9 @@
 """How long a block of seeds should take: the dry-run's estimate and the progress line's ETA.
 
 seconds = sum over the block's seeds of (episodes x mean episode length) / rate(learner, seeds per
-block), plus PPO-finetune's pre-training and the noise rollouts. Both numbers are measurements kept
+block), plus a learner's greedy checkpoints (EVAL_EPISODES episodes of the same mean length each, at
+the fixed policies' rate for EVAL_EPISODES rows), PPO-finetune's pre-training and the noise
+rollouts. Both numbers are measurements kept
 in ``suites/config/costs.toml``: rates (env steps/s on one core for a block of S seeds) from
 ``pytest benchmarks``, episode lengths per (task, method) from the last full run. A method or task
 the file does not know gets half the step limit and the PPO rate.
@@ -14,6 +16,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from suites.definition.protocol import EVAL_EPISODES, checkpoints
 from suites.definition.registry import CONFIG_DIR, load_tasks
 
 COSTS_FILE = CONFIG_DIR / "costs.toml"
@@ -48,8 +51,10 @@ def estimate_seconds(group) -> float:
     kind = t.method.learner if t.method.trains else "eval"
     kind = "ppo" if kind == "ppo_finetune" else kind
     episodes = t.episodes if t.method.trains else t.method.eval_episodes
-    steps = n * episodes * episode_length(t.setting.task, t.method.name)
-    seconds = steps / rate(kind, n)
+    length = episode_length(t.setting.task, t.method.name)
+    seconds = n * episodes * length / rate(kind, n)
+    if t.method.trains:  # each seed's checkpoints run on their own EVAL_EPISODES-row environment
+        seconds += n * len(checkpoints(episodes)) * EVAL_EPISODES * length / rate("eval", EVAL_EPISODES)
     if t.method.pretrain_episodes:
         seconds += n * t.method.pretrain_episodes * episode_length(t.setting.task, "ppo") / rate("ppo", n)
     if t.setting.noise:

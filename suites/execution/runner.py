@@ -59,10 +59,14 @@ class Plan:
     smoke: bool
     trials: tuple[PlannedTrial, ...]
     episodes: int | None = None
+    adaptive: dict | None = None  # an adaptive run's rounds (suites.execution.adaptive): its seeds grow
 
     def key(self) -> dict:
         """What a resumed run must agree on."""
-        return {"suite": self.suite.name, "seeds": len(self.seeds), "episodes": self.episodes, "smoke": self.smoke}
+        key = {"suite": self.suite.name, "seeds": len(self.seeds), "episodes": self.episodes, "smoke": self.smoke}
+        if self.adaptive is not None:
+            key.update(seeds="auto", adaptive=self.adaptive)
+        return key
 
     def describe(self, cpus: int | None = None, seeds_per_trial: int | None = None) -> str:
         """The blocks of seeds, an upper bound on env steps and the expected time (measured rates)."""

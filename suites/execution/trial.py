@@ -7,9 +7,11 @@ Tune's result files reach the storage folder late, so a crashed driver could los
 only schedules blocks and gathers these files, so a resumed run reruns only the seeds without one.
 
 Per setting: the agent learns in ``physics`` (with the sparse-reward wrapper when ``sparse_T`` is
-set); demonstrations and PPO-finetune's pre-training come from ``source_physics``; a noise setting
-then evaluates each seed's trained policy with ``noise_rollouts`` rollouts per Phi, as evaluation
-rows whose setting is ``<name>_phi<Phi>``.
+set); demonstrations and PPO-finetune's pre-training come from ``source_physics``. Every learning
+trial is evaluated greedily at the protocol's checkpoints (``suites.definition.protocol``), in the
+same MDP, as evaluation rows with the training episode they follow (``after_episode``); a noise
+setting then evaluates each seed's trained policy with ``noise_rollouts`` rollouts per Phi, as
+evaluation rows whose setting is ``<name>_phi<Phi>``. The row kinds: ``suites.store.phases``.
 """
 
 from __future__ import annotations
@@ -30,19 +32,31 @@ from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
 from baselines.ppo import PPO, PPOConfig
 from rlbnk.policies import ConcatPolicy, SwitchPolicy, knowledge_actions
-from suites.definition.protocol import FINAL_EPISODES
+from suites.definition import protocol
+from suites.definition.protocol import EVAL_EPISODES, FINAL_EPISODES
 from suites.definition.registry import Method, Setting, config_class, load_tasks, noise_setting_name
 from suites.envs.vector import make_vector_env
 from suites.envs.wrappers import sparsify
 from suites.execution.artifacts import key_of
+from suites.execution.evaluation import greedy_episodes, make_vector_cartpole, noisy_returns
 from suites.experts import load_expert
 from suites.store import demos as demo_files
 from suites.store import runs
 from suites.store.knowledge import load_knowledge
 from suites.store.runs import trial_id
 
+# Environment seeds. Training resets seed s's environment with s, the demonstrations were collected
+# from seed 0 (suites.execution.artifacts.DEMO_SEED), and every evaluation has seeds of its own:
 EVAL_SEED_OFFSET = 10_000  # fixed-policy evaluations never replay the demonstration episodes (seed 0)
-NOISE_SEED_OFFSET = 20_000
+NOISE_SEED_OFFSET = 20_000  # noise rollouts: 20_000 + 100 s + j (+ row < 500) for the j-th Phi
+CHECKPOINT_SEED_OFFSET = 1_000_000  # above all the others while s < 9_000 (noise seeds < 20_000 + 100 s + 504)
+
+
+def checkpoint_seeds(seed: int) -> list[int]:
+    """The environment seeds of trial seed ``seed``'s greedy evaluations, one per episode: the same
+    at every checkpoint (common random numbers: two checkpoints differ by the policy alone), no
+    two trial seeds sharing one."""
+    return [CHECKPOINT_SEED_OFFSET + EVAL_EPISODES * seed + k for k in range(EVAL_EPISODES)]
 
 
 def block_id(setting: str, method: str, seeds: list[int]) -> str:
@@ -96,10 +110,12 @@ def _guide(spec: dict, knowledge):
     return None
 
 
-def training_env(spec: dict, task):
-    """One environment per seed of the block, in the setting's target MDP."""
+def training_env(spec: dict, task, rows: int | None = None):
+    """The setting's target MDP (its sparse-reward wrapper included): one environment per seed of the
+    block, or ``rows`` of them."""
     setting = spec["setting"]
-    return make_vector_env(task, len(spec["seeds"]), setting["physics"], setting["sparse_T"], setting["sparse_flush"])
+    return make_vector_env(task, rows or len(spec["seeds"]), setting["physics"], setting["sparse_T"],
+                           setting["sparse_flush"])
 
 
 @contextmanager
@@ -176,8 +192,8 @@ class _Rows:
 def learner_records(spec: dict, task, knowledge):
     """(phase, episodes per seed, iterator of (seed index, EpisodeRecord), policy_of(i) or None).
 
-    ``policy_of(i)`` gives seed i's trained or fixed policy (with ``act_batch``) once that seed has
-    finished, for the noise evaluation."""
+    ``policy_of(i)`` gives seed i's trained or fixed policy (``act_batch``; a learner's also
+    ``decide_batch``) as of the episode just yielded, for the checkpoint and noise evaluations."""
     method, seeds = spec["method"], spec["seeds"]
     env = training_env(spec, task)
     learner = method["learner"]
@@ -212,10 +228,25 @@ def learner_records(spec: dict, task, knowledge):
     raise ValueError(f"unknown learner {learner!r}")
 
 
-def noise_rows(spec: dict, seed: int, task, policy, start: float) -> list[dict]:
-    """Evaluation rows of one seed's trained policy at every noise level of the setting."""
-    from suites.execution.evaluation import make_vector_cartpole, noisy_returns
+def checkpoint_rows(spec: dict, seed: int, policy, venv, after: dict, start: float) -> list[dict]:
+    """EVAL_EPISODES greedy episodes of a seed's policy in ``venv`` (EVAL_EPISODES rows of the
+    setting's MDP, its wrapper included), right after its training row ``after``.
 
+    Runs while the learner waits at the yield of that episode, on a separate environment, and only
+    reads the policy's weights: the training that follows sees the same state and random streams.
+    ``env_steps`` is the training's steps so far (the evaluation's own are ``length``)."""
+    result = greedy_episodes(policy.decide_batch, venv, checkpoint_seeds(seed))
+    wall = time.perf_counter() - start
+    return [{"setting": spec["setting"]["name"], "phase": "eval", "after_episode": after["episode"], "episode": k + 1,
+             "env_steps": after["env_steps"], "length": int(result["length"][k]),
+             "true_return": float(result["true_return"][k]), "agent_return": float(result["agent_return"][k]),
+             "knowledge_share": float(result["knowledge_share"][k]), "wall_time": wall}
+            for k in range(EVAL_EPISODES)]
+
+
+def noise_rows(spec: dict, seed: int, task, policy, after_episode: int, start: float) -> list[dict]:
+    """Evaluation rows of one seed's trained policy at every noise level of the setting, after its
+    training episode ``after_episode`` (the last; 0 for a fixed policy)."""
     setting = spec["setting"]
     envs = make_vector_cartpole(setting["noise_rollouts"], setting["physics"], task.max_episode_steps)
     rows = []
@@ -225,9 +256,9 @@ def noise_rows(spec: dict, seed: int, task, policy, start: float) -> list[dict]:
         name = noise_setting_name(setting["name"], phi)
         wall = time.perf_counter() - start
         for i, (ret, length) in enumerate(zip(returns, lengths)):
-            rows.append({"setting": name, "phase": "eval", "episode": i + 1, "env_steps": int(steps[i]),
-                         "length": int(length), "true_return": float(ret), "agent_return": float(ret),
-                         "knowledge_share": math.nan, "wall_time": wall})
+            rows.append({"setting": name, "phase": "eval", "after_episode": after_episode, "episode": i + 1,
+                         "env_steps": int(steps[i]), "length": int(length), "true_return": float(ret),
+                         "agent_return": float(ret), "knowledge_share": math.nan, "wall_time": wall})
     envs.close()
     return rows
 
@@ -266,14 +297,20 @@ def run_trial(spec: dict) -> dict:
         task = load_tasks()[spec["setting"]["task"]]
         knowledge = load_knowledge(spec["knowledge_path"])[0] if spec["knowledge_path"] else None
         phase, episodes, records, policy_of = learner_records(spec, task, knowledge)
+        learns = phase == "train"
+        evaluated = set(protocol.checkpoints(episodes)) if learns else set()
+        checkpoint_env = training_env(spec, task, EVAL_EPISODES) if learns else None
         rows: list[list[dict]] = [[] for _ in seeds]
         for i, rec in records:
             if math.isnan(rec.true_return) or math.isnan(rec.agent_return):
                 raise FloatingPointError(f"NaN return in episode {rec.episode} of seed {seeds[i]}")
-            rows[i].append({"setting": spec["setting"]["name"], "phase": phase, **rec.as_dict()})
+            row = {"setting": spec["setting"]["name"], "phase": phase, "after_episode": 0, **rec.as_dict()}
+            rows[i].append(row)
+            if rec.episode in evaluated:  # the learner waits here, with seed i's weights as of this episode
+                rows[i] += checkpoint_rows(spec, seeds[i], policy_of(i), checkpoint_env, row, start)
             if rec.episode == episodes:  # this seed is done: its policy is final, its records complete
                 if spec["setting"]["noise"]:
-                    rows[i] += noise_rows(spec, seeds[i], task, policy_of(i), start)
+                    rows[i] += noise_rows(spec, seeds[i], task, policy_of(i), episodes if learns else 0, start)
                 written[i] = _seed_frame(spec, seeds[i], rows[i])
                 if not spec.get("calibrate"):  # a timed block writes at the end, after its second calibration
                     runs.write_trial(run_dir, ids[i], written[i], info)
@@ -290,7 +327,9 @@ def run_trial(spec: dict) -> dict:
             if tid not in done:
                 runs.write_trial_error(run_dir, tid, text)
         raise
-    own = pd.concat([f[f["setting"] == spec["setting"]["name"]] for f in written.values()])
+    # the progress line's numbers: training rows (a fixed policy: its evaluations), no checkpoint or noise rows
+    own = pd.concat([f[(f["setting"] == spec["setting"]["name"]) & (f["after_episode"] == 0)]
+                     for f in written.values()])
     return {
         "seeds": len(seeds),
         "episodes": len(own),

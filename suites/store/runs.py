@@ -19,8 +19,13 @@ from pathlib import Path
 
 import pandas as pd
 
-COLUMNS = ["suite", "setting", "method", "seed", "phase", "episode", "env_steps", "length", "true_return",
-           "agent_return", "knowledge_share", "wall_time"]
+COLUMNS = ["suite", "setting", "method", "seed", "phase", "after_episode", "episode", "env_steps", "length",
+           "true_return", "agent_return", "knowledge_share", "wall_time"]
+# phase "train": a learning episode; "eval": a greedy or fixed-policy episode. after_episode: the
+# training episode an evaluation follows (a learner's checkpoint, or the last one for a noise
+# evaluation); 0 where no training precedes it (fixed policies) and on training rows. The row kinds
+# and the functions that select them: suites.store.phases.
+SORT_KEYS = ["setting", "method", "seed", "phase", "after_episode", "episode"]  # one row per key
 WALL_TIME_COLUMNS = ["wall_time"]  # the only fields allowed to differ between two runs of one seed
 
 
@@ -115,11 +120,22 @@ def combine(run_dir: Path) -> pd.DataFrame:
     if not files:
         frame = pd.DataFrame(columns=COLUMNS)
     else:
-        frame = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
-        frame = frame.sort_values(["setting", "method", "seed", "phase", "episode"], kind="stable")
+        frame = pd.concat([with_after_episode(pd.read_parquet(f)) for f in files], ignore_index=True)[COLUMNS]
+        frame = frame.sort_values(SORT_KEYS, kind="stable")
         frame = frame.reset_index(drop=True)
     atomic_write_bytes(run_dir / "records.parquet", frame.to_parquet(index=False))
     atomic_write_bytes(run_dir / "records.csv", frame.to_csv(index=False).encode())
+    return frame
+
+
+def with_after_episode(frame: pd.DataFrame) -> pd.DataFrame:
+    """Records written before the evaluation checkpoints have no ``after_episode``: their rows are
+    training rows and fixed-policy or noise evaluations, read as 0 (noise rows are told apart by
+    their setting, so they stay noise rows)."""
+    if "after_episode" not in frame:
+        frame = frame.assign(after_episode=0)
+    elif frame["after_episode"].isna().any() or frame["after_episode"].dtype != "int64":
+        frame = frame.assign(after_episode=frame["after_episode"].fillna(0).astype("int64"))
     return frame
 
 
@@ -128,9 +144,10 @@ def read_records(run_dir: Path) -> pd.DataFrame:
     if not path.exists():
         raise RunDirError(f"{run_dir}: no records.parquet (not a finished run folder)")
     try:
-        return pd.read_parquet(path)
+        frame = pd.read_parquet(path)
     except Exception as exc:  # pyarrow raises several types for damaged files
         raise RunDirError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from None
+    return with_after_episode(frame)
 
 
 def read_manifest(run_dir: Path, require: tuple[str, ...] = ()) -> dict:

@@ -1,0 +1,221 @@
+"""Claims on a per-seed table: once (a fixed number of seeds), or look by look (adaptive seeds).
+
+:func:`evaluate_claims` runs every claim's tests (:mod:`.evaluators`), corrects them with Holm
+within each family (the claims of one figure: ``Claim.family``), once in the direction *for* the
+claims and once *against* them, and decides the verdicts (:mod:`.verdict`). A test shared by
+several claims of a family counts once.
+
+:func:`sequential_claims` replays the looks of an adaptive run (:mod:`.spending`): at look ``k``
+only the seeds below ``n_k`` count, each family faces the alpha spent at that look, and whatever a
+look decides stays decided. The runner and the report call the same function on the same records,
+so they agree on every verdict.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from suites.analysis import stats
+from suites.analysis.claims.evaluators import Arms, below, evaluate_element, split
+from suites.analysis.claims.hypotheses import seeds_needed
+from suites.analysis.claims.results import ClaimResult, ElementResult
+from suites.analysis.claims.spending import increments
+from suites.analysis.claims.verdict import claim_verdict, test_verdict
+from suites.definition.claims import CENSORED_METRICS, Claim, load_claims
+
+POWER = 0.8
+
+
+@dataclass
+class State:
+    """What earlier looks decided: tests by element key, claims by id."""
+    tests: dict = field(default_factory=dict)
+    claims: dict = field(default_factory=dict)
+
+
+def _check(per_seed: pd.DataFrame) -> None:
+    missing = [c for c in ("setting", "method", "seed") if c not in per_seed.columns]
+    if missing:
+        raise ValueError(f"per_seed lacks column(s) {', '.join(missing)}")
+    dup = per_seed.duplicated(["setting", "method", "seed"])
+    if dup.any():
+        r = per_seed[dup].iloc[0]
+        raise ValueError(f"per_seed has more than one row for setting={r['setting']!r}, method={r['method']!r}, "
+                         f"seed={r['seed']!r}")
+
+
+def _seeds_needed(r: ElementResult, level: float) -> float:
+    if r.test == "mann-whitney":
+        if math.isnan(r.poi):
+            return math.nan
+        return min(stats.seeds_needed_poi(r.poi, level, POWER, side) for side in ("greater", "less"))
+    n = min(x for x in (r.n_method, r.n_baseline) if x) if r.n_baseline else r.n_method
+    return seeds_needed(r.element.hypothesis, r.estimate, r.se, n, r.element.margin, level, POWER)
+
+
+def _family(arms: Arms, claims: list[Claim], level: float, state: State, look: int | None, n_boot: int,
+            seed: int) -> list[ClaimResult]:
+    # Every test of the family keeps its place at every look (so m never shrinks): a decided test
+    # by its verdict (p 0 where it was rejected, 1 elsewhere), a test no open claim needs any more
+    # as p 1, the others freshly computed on this look's seeds
+    open_keys = {e.key for c in claims if c.id not in state.claims for e in c.elements()}
+    parked = {t.element.key: t for c in claims if c.id in state.claims for t in state.claims[c.id].tests}
+    tests, fresh, frozen = {}, {}, {}
+    for c in claims:
+        for e in c.elements():
+            k = e.key
+            if k in tests:
+                continue
+            if k in state.tests:
+                tests[k] = frozen[k] = state.tests[k]
+            elif k in open_keys:
+                tests[k] = fresh[k] = evaluate_element(arms, e, n_boot, seed)
+            else:
+                tests[k] = frozen[k] = parked[k]
+    keys = list(tests)
+
+    def p_of(r: ElementResult, side: str) -> float:
+        if r.element.key in frozen:
+            wanted = "reproduced" if side == "for" else "not reproduced"
+            return 0.0 if r.verdict == wanted and r.element.key in state.tests else 1.0
+        return r.p_for if side == "for" else r.p_against
+
+    _, adj_for = stats.holm([p_of(tests[k], "for") for k in keys])
+    _, adj_against = stats.holm([p_of(tests[k], "against") for k in keys])
+    m = max(int(np.sum(~np.isnan([p_of(tests[k], "for") for k in keys]))), 1)
+    for k, a, b in zip(keys, adj_for, adj_against):
+        if k not in fresh:
+            continue
+        r = fresh[k]
+        r.p_for_adj, r.p_against_adj, r.level = float(a), float(b), level
+        r.verdict = "not run" if r.missing else test_verdict(r.p_for_adj, r.p_against_adj, level)
+        r.look = look if r.verdict in ("reproduced", "not reproduced") else None
+        r.seeds_needed = _seeds_needed(r, level / m) if r.verdict == "inconclusive" else math.nan
+
+    out = []
+    for c in claims:
+        if c.id in state.claims:
+            out.append(state.claims[c.id])
+            continue
+        own = [tests[e.key] for e in c.elements()]
+        verdicts = [t.verdict for t in own]
+        verdict = claim_verdict(verdicts, c.required)
+        res = ClaimResult(c, own, verdict, _detail(c, own))
+        if verdict == "inconclusive":
+            needed = sorted(t.seeds_needed for t in own if t.verdict == "inconclusive")
+            still = c.required - verdicts.count("reproduced")  # the tests still to win
+            res.seeds_needed = needed[min(still, len(needed)) - 1] if needed else math.nan
+        elif verdict == "not run":
+            res.detail = "; ".join(f"{t.element.label}: {t.missing}" for t in own if t.missing)
+        out.append(res)
+    return out
+
+
+def _detail(c: Claim, own: list[ElementResult]) -> str:
+    if len(own) == 1:
+        return own[0].note
+    counts = {v: sum(t.verdict == v for t in own) for v in ("reproduced", "not reproduced")}
+    return (f"{counts['reproduced']}/{len(own)} tests reproduced, {counts['not reproduced']} not (need "
+            f"{c.required}): " + "; ".join(f"{t.element.label} {t.verdict}" for t in own))
+
+
+def _families(claims: list[Claim]) -> dict[str, list[Claim]]:
+    out: dict[str, list[Claim]] = {}
+    for c in claims:
+        out.setdefault(c.family, []).append(c)
+    return out
+
+
+def _missing_data(arms: Arms, c: Claim) -> str:
+    gaps = []
+    for e in c.elements():
+        for method in (e.method, e.baseline):
+            if method is None:
+                continue
+            for s in e.settings:
+                cols = arms.get((s, method))
+                v = cols.get(c.metric) if cols is not None else None
+                if v is None or v.size == 0 or (np.isnan(v).all() and c.metric not in CENSORED_METRICS):
+                    gaps.append(f"{method} in {s}")
+    return ("no runs of " + ", ".join(dict.fromkeys(gaps))) if gaps else ""
+
+
+def _look(arms: Arms, claims, state: State, level_of, look: int | None, n_boot: int,
+          seed: int) -> list[ClaimResult]:
+    results = {}
+    for family in _families(claims).values():
+        ran = []
+        for c in family:
+            gap = _missing_data(arms, c) if c.id not in state.claims else ""
+            if gap:
+                results[c.id] = ClaimResult(c, [], "not run", gap)
+            else:
+                ran.append(c)
+        if ran:
+            alpha = min(c.alpha for c in ran)
+            for r in _family(arms, ran, level_of(alpha), state, look, n_boot, seed):
+                results[r.claim.id] = r
+    return [results[c.id] for c in claims]
+
+
+def evaluate_claims(per_seed: pd.DataFrame, claims: list[Claim] | None = None, *, n_boot: int = 2000,
+                    seed: int = 0) -> list[ClaimResult]:
+    """Verdicts of ``claims`` (default: the shipped registry) on ``per_seed``, at each claim's alpha.
+
+    ``per_seed``: one row per (setting, method, seed) with metric columns. Every bootstrap uses
+    ``seed``, so the results are deterministic; ``n_boot = 0`` skips the intervals (fast).
+    """
+    claims = load_claims() if claims is None else claims
+    _check(per_seed)
+    return _look(split(per_seed), claims, State(), lambda alpha: alpha, None, n_boot, seed)
+
+
+def seeds_per_arm(arms: Arms, c: Claim) -> int:
+    """The fewest seeds any arm of the claim has."""
+    counts = [np.unique(arms[(s, m)]["seed"]).size if (s, m) in arms else 0
+              for e in c.elements() for m in (e.method, e.baseline) if m is not None for s in e.settings]
+    return min(counts) if counts else 0
+
+
+def sequential_claims(per_seed: pd.DataFrame, claims: list[Claim], planned: list[int], rule: str, *,
+                      n_boot: int = 2000, seed: int = 0) -> tuple[list[ClaimResult], int]:
+    """Replay the looks of an adaptive run; returns (results, looks completed).
+
+    Look ``k`` happens once every arm of every claim still undecided has its ``planned[k]`` seeds
+    (seeds 0 .. planned[k] - 1); the replay stops at the first look the run has not reached yet.
+    Claims decided at a look carry ``look`` and ``seeds``; claims still undecided after the last
+    planned look have ``cap_reached``.
+    """
+    _check(per_seed)
+    state, results, done = State(), [], 0
+    everything = split(per_seed)
+    for k, n in enumerate(planned):
+        arms = below(everything, n)
+        open_claims = [c for c in claims if c.id not in state.claims]
+        covered = [c for c in open_claims if not _missing_data(arms, c)]
+        if k > 0 and any(seeds_per_arm(arms, c) < n for c in covered):
+            break
+        results = _look(arms, claims, state, lambda alpha, k=k: increments(alpha, planned, rule)[k], k, n_boot, seed)
+        done = k + 1
+        for r in results:
+            for t in r.tests:
+                if t.verdict in ("reproduced", "not reproduced"):
+                    state.tests.setdefault(t.element.key, t)
+            if r.verdict in ("reproduced", "not reproduced") and r.claim.id not in state.claims:
+                r.look, r.seeds = k, n
+                for t in r.tests:
+                    state.tests.setdefault(t.element.key, t)
+                state.claims[r.claim.id] = r
+        if all(r.verdict != "inconclusive" for r in results):
+            break
+    if done == len(planned):
+        results = [replace(r, cap_reached=True) if r.verdict == "inconclusive" else r for r in results]
+    return results, done
+
+
+def undecided(results: list[ClaimResult]) -> list[ClaimResult]:
+    return [r for r in results if r.verdict == "inconclusive"]

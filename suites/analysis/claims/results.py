@@ -1,0 +1,64 @@
+"""Typed results: one :class:`ElementResult` per elementary test (an element), one :class:`ClaimResult` per claim."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from suites.definition.claims import Claim, Element
+
+VERDICTS = ("reproduced", "not reproduced", "inconclusive", "not run")
+
+
+@dataclass
+class ElementResult:
+    """The statistics of one elementary test (an :class:`Element`) on the per-seed table.
+
+    ``estimate`` is oriented (positive = the way the claim says); ``difference`` and its ``ci``
+    are not (``method - baseline``, a slope, ...; ``center`` says which). ``p_for`` / ``p_against``
+    are raw; ``p_for_adj`` / ``p_against_adj`` Holm-adjusted within the claim's family.
+    """
+    element: Element
+    n_method: int = 0
+    n_baseline: int = 0
+    center: str = "mean"              # mean | median | slope | slope difference | spread
+    mean_method: float = math.nan
+    mean_baseline: float = math.nan
+    difference: float = math.nan
+    estimate: float = math.nan
+    se: float = math.nan
+    ci: tuple[float, float] = (math.nan, math.nan)
+    poi: float = math.nan             # P(method better than baseline), 0.5 = no effect
+    p_for: float = math.nan
+    p_against: float = math.nan
+    p_for_adj: float = math.nan
+    p_against_adj: float = math.nan
+    level: float = math.nan           # the level this test faced (alpha, or the look's spent alpha)
+    verdict: str = "inconclusive"
+    seeds_needed: float = math.nan
+    missing: str = ""                 # why it could not run ("" when it ran)
+    test: str = "welch"               # welch | one-sample t | ols slope | slope difference | brown-forsythe | mann-whitney
+    look: int | None = None           # the look (0-based round) at which it was decided
+    note: str = ""
+
+
+@dataclass
+class ClaimResult:
+    claim: Claim
+    tests: list[ElementResult] = field(default_factory=list)
+    verdict: str = "not run"
+    detail: str = ""
+    seeds_needed: float = math.nan
+    look: int | None = None           # the round at which the verdict was reached (adaptive runs)
+    seeds: int | None = None          # seeds per arm at that round
+    cap_reached: bool = False
+
+    @property
+    def main(self) -> ElementResult | None:
+        """The test shown in a one-row summary: the one deciding the claim (the k-th best for a claim
+        over several tests), or the only one."""
+        if not self.tests:
+            return None
+        k = self.claim.required
+        ranked = sorted(self.tests, key=lambda t: (math.inf if math.isnan(t.p_for_adj) else t.p_for_adj))
+        return ranked[min(k, len(ranked)) - 1]

@@ -1,0 +1,40 @@
+"""The kinds of rows in a run's records, and the one place that tells them apart.
+
+Per (setting, method, seed) a run stores (columns: ``suites.store.runs.COLUMNS``):
+
+- training rows: ``phase == "train"``, one per learning episode (``after_episode`` 0);
+- checkpoint rows: a learner's greedy evaluations, ``phase == "eval"`` in the training setting with
+  ``after_episode`` >= 1 (the training episode they follow; ``episode`` 1..EVAL_EPISODES within it);
+- fixed-policy rows: ``phase == "eval"`` in the training setting with ``after_episode == 0`` (the
+  expert, behaviour cloning, the knowledge module: no training precedes them);
+- noise rows: ``phase == "eval"`` in a noise setting ``<name>_phi<Phi>`` (a trained policy under
+  observation noise, after the final training episode).
+
+Every function takes the records of a run and a setting's name (or, for noise rows, the manifest's
+setting) and returns only that setting's rows of the kind.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from suites.definition.registry import noise_names
+
+
+def training_rows(records: pd.DataFrame, setting: str) -> pd.DataFrame:
+    return records[(records["setting"] == setting) & (records["phase"] == "train")]
+
+
+def checkpoint_rows(records: pd.DataFrame, setting: str) -> pd.DataFrame:
+    evals = records[(records["setting"] == setting) & (records["phase"] == "eval")]
+    return evals[evals["after_episode"] >= 1]
+
+
+def fixed_policy_rows(records: pd.DataFrame, setting: str) -> pd.DataFrame:
+    evals = records[(records["setting"] == setting) & (records["phase"] == "eval")]
+    return evals[evals["after_episode"] == 0]
+
+
+def noise_rows(records: pd.DataFrame, setting: dict) -> pd.DataFrame:
+    """The evaluation rows of every noise level of a (manifest) setting; none when it has no noise."""
+    return records[records["setting"].isin(noise_names(setting)) & (records["phase"] == "eval")]
