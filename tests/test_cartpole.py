@@ -1,7 +1,12 @@
+import math
+
 import gymnasium as gym
+import numpy as np
 import pytest
 
-from suites.envs.cartpole import make_cartpole
+from suites.definition.registry import PHYSICS_FIELDS
+from suites.envs.cartpole import PHYSICS, make_cartpole
+from suites.envs.vector import VectorCartPole
 
 PARAMS = ["gravity", "masscart", "masspole", "total_mass", "length", "polemass_length", "force_mag", "tau"]
 
@@ -43,3 +48,55 @@ def test_step_limit_and_bad_physics():
     assert truncated and not terminated
     with pytest.raises(ValueError):
         make_cartpole(pole_length=0)
+
+
+def reference_step(state, action, pole_length=1.0, cart_mass=1.0, pole_mass=0.1, gravity=9.8, force_mag=10.0,
+                   tau=0.02):
+    """Gymnasium's CartPole equations of motion (Florian 2007, semi-implicit in gymnasium's order, Euler)
+    written out from the physical parameters, independent of the code under test."""
+    x, x_dot, theta, theta_dot = state
+    half = pole_length / 2
+    total = cart_mass + pole_mass
+    force = force_mag if action == 1 else -force_mag
+    temp = (force + pole_mass * half * theta_dot**2 * math.sin(theta)) / total
+    theta_acc = (gravity * math.sin(theta) - math.cos(theta) * temp) / (
+        half * (4.0 / 3.0 - pole_mass * math.cos(theta) ** 2 / total))
+    x_acc = temp - pole_mass * half * theta_acc * math.cos(theta) / total
+    return np.array([x + tau * x_dot, x_dot + tau * x_acc, theta + tau * theta_dot, theta_dot + tau * theta_acc])
+
+
+VARIANTS = {"pole_length": 3.0, "cart_mass": 10.0, "pole_mass": 0.5, "gravity": 24.8, "force_mag": 4.0, "tau": 0.05}
+
+
+def test_the_settable_physics_are_the_registrys():
+    assert set(PHYSICS) == set(VARIANTS) and tuple(PHYSICS) == PHYSICS_FIELDS
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_each_parameter_follows_the_equations_of_motion(name):
+    physics = {name: VARIANTS[name]}
+    single = make_cartpole(**physics)
+    vector = VectorCartPole(2, **physics)
+    obs, _ = single.reset(seed=3)
+    vec_obs = vector.reset([3, 4])
+    state = single.unwrapped.state.copy()
+    assert (vec_obs[0] == obs).all()
+    for t, action in enumerate([1, 1, 0, 1, 0, 0]):
+        expected = reference_step(state, action, **physics)
+        obs, *_ = single.step(action)
+        vec_obs, *_ = vector.step(np.array([action, 1 - action]))
+        assert np.allclose(single.unwrapped.state, expected, rtol=1e-12, atol=1e-12), (name, t)
+        assert (vector.state[0] == np.asarray(single.unwrapped.state)).all()  # the same bits as gymnasium's step
+        state = expected
+    default = reference_step(np.array([0.01, 0.2, 0.03, -0.1]), 1)
+    assert not np.allclose(reference_step(np.array([0.01, 0.2, 0.03, -0.1]), 1, **physics), default)  # it matters
+
+
+@pytest.mark.parametrize("value", [0, -1.0, math.inf, math.nan, "heavy", True])
+def test_bad_physics_is_a_clear_error(value):
+    with pytest.raises(ValueError, match="'gravity' must be a positive finite number"):
+        make_cartpole(gravity=value)
+    with pytest.raises(ValueError, match="'gravity' must be a positive finite number"):
+        VectorCartPole(1, gravity=value)
+    with pytest.raises(ValueError, match="'wind' is unknown; allowed: pole_length, cart_mass"):
+        make_cartpole(wind=1.0)

@@ -27,6 +27,16 @@ def test_leaderboard_table_ranks_by_mean_with_ci():
     assert "| 1 | RLBNK-switch |" in md and "## s" in md
 
 
+def test_greedy_returns_rank_when_every_method_has_them():
+    per_seed = pd.DataFrame({"setting": "s", "method": ["ppo"] * 3 + ["rlbnk_switch"] * 3, "seed": [0, 1, 2] * 2,
+                             "final": [100.0, 120, 110, 300, 310, 290], "final_eval": [500.0, 480, 490, 200, 210, 190]})
+    table = leaderboard(per_seed, {})
+    assert table["method"].tolist() == ["ppo", "rlbnk_switch"] and set(table["scored_by"]) == {"greedy evaluation"}
+    assert "Scored by greedy evaluation." in to_markdown(table)
+    per_seed.loc[0, "final_eval"] = float("nan")  # one seed without a checkpoint: the training curve for all
+    assert leaderboard(per_seed, {})["method"].tolist() == ["rlbnk_switch", "ppo"]
+
+
 def test_markdown_to_html_subset():
     page = markdown_to_html("# T\n\nsome **bold** `x`\n\n| a | b |\n|---|---|\n| 1 | 2 |\n\n![f](f.png)\n\n- item")
     assert "<h1>T</h1>" in page and "<strong>bold</strong>" in page and "<code>x</code>" in page

@@ -51,7 +51,11 @@ def test_good_custom_suite(tmp_path):
     ("seeds = 2", "seeds = 2\nseed = 3", ["'seed'", "unknown field", "allowed: description, seeds"]),
     ('name = "cartpole"\n', "", ["settings[0].name", "required"]),
     ("episodes = 10", 'episodes = 10\nphysics = { pole_lenght = 3.0 }', ["settings[0].physics.pole_lenght",
-                                                                        "allowed: pole_length, cart_mass"]),
+                                                                        "allowed: pole_length, cart_mass, pole_mass, "
+                                                                        "gravity, force_mag, tau"]),
+    ("episodes = 10", "episodes = 10\nphysics = { gravity = inf }", ["settings[0].physics.gravity",
+                                                                     "positive finite number"]),
+    ("episodes = 10", "episodes = 10\nphysics = { tau = 0.0 }", ["settings[0].physics.tau", ">= 1e-06"]),
     ('methods = ["ppo", "rlbnk_switch"]', 'methods = ["ppo", "ppo"]', ["methods", "twice"]),
 ])
 def test_bad_suite_definitions_name_file_field_and_allowed_values(tmp_path, old, new, expect):

@@ -2,7 +2,8 @@
 
 ``python -m suites leaderboard RUN_DIR [RUN_DIR ...] [--out DIR]`` writes ``leaderboard.md``,
 ``leaderboard.csv`` and ``leaderboard.html``. Per (setting, method): mean and IQM of the per-seed
-final return (the protocol's final window; fixed policies: their mean evaluation return), a 95% bootstrap CI of
+final return (the greedy evaluation after the last training episode, or the training curve's final
+window for runs made before the checkpoints; fixed policies: their mean evaluation return), a 95% bootstrap CI of
 the mean, the rank distribution over bootstrap resamples of the seeds (mean rank and
 P(rank 1)), the compute it took (env steps, wall time, machine) and the demonstrations it used.
 Several run folders are pooled; a (setting, method, seed) present twice is an error.
@@ -21,7 +22,7 @@ from suites.analysis.metrics import per_seed_evals, per_seed_metrics
 from suites.analysis.tables import markdown_table
 from suites.definition.protocol import FINAL_EPISODES
 from suites.definition.registry import TRAINING_LEARNERS, load_methods, load_tasks, noise_names
-from suites.store.phases import fixed_policy_rows, noise_rows, training_rows
+from suites.store.phases import checkpoint_rows, fixed_policy_rows, noise_rows, training_rows
 from suites.store.runs import RunDirError, read_manifest, read_records
 
 N_BOOT = 2000
@@ -38,15 +39,15 @@ def collect(run_dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
         machine = manifest.get("machine", {})
         for setting in manifest["suite"]["settings"]:
             name = setting["name"]
-            # learners by their training curve, fixed policies by their evaluations, each noise level
-            # by its rollouts (a learner's greedy checkpoints are not ranked here)
-            parts = [per_seed_metrics(training_rows(records, name), tasks[setting["task"]].solved_return)
-                     .assign(setting=name),
+            # learners by their final greedy checkpoint (their training curve where a run has no
+            # checkpoints), fixed policies by their evaluations, each noise level by its rollouts
+            parts = [per_seed_metrics(training_rows(records, name), tasks[setting["task"]].solved_return,
+                                      checkpoint_rows(records, name)).assign(setting=name),
                      per_seed_evals(fixed_policy_rows(records, name)), per_seed_evals(noise_rows(records, setting))]
             parts = [part for part in parts if len(part)]
             if parts:
                 per = pd.concat(parts, ignore_index=True).assign(run=str(run_dir))
-                frames.append(per[["setting", "method", "seed", "final", "run"]])
+                frames.append(per.reindex(columns=["setting", "method", "seed", "final", "final_eval", "run"]))
             for shown in [name] + noise_names(setting):
                 for method, g in records[records["setting"] == shown].groupby("method"):
                     info = methods.get(method)
@@ -83,7 +84,10 @@ def leaderboard(per_seed: pd.DataFrame, costs: dict) -> pd.DataFrame:
     methods = load_methods()
     rows = []
     for setting, g in per_seed.groupby("setting", sort=True):
-        values = {m: gm["final"].to_numpy(float) for m, gm in g.groupby("method", sort=True)}
+        # like with like: greedy returns when every method of the setting has them (runs made before
+        # the evaluation checkpoints have only the training curve)
+        greedy = "final_eval" in g and bool(g["final_eval"].notna().all())
+        values = {m: gm["final_eval" if greedy else "final"].to_numpy(float) for m, gm in g.groupby("method", sort=True)}
         ranks = bootstrap_ranks(values)
         for method, v in values.items():
             low, high = stats.bootstrap_ci(v, np.mean, N_BOOT, 0.95, SEED)
@@ -93,6 +97,7 @@ def leaderboard(per_seed: pd.DataFrame, costs: dict) -> pd.DataFrame:
                 "method": method,
                 "label": info.label if info else method,
                 "kind": "learner" if info is None or info.learner in TRAINING_LEARNERS else "fixed policy",
+                "scored_by": "greedy evaluation" if greedy else f"training curve (last {FINAL_EPISODES} episodes)",
                 "seeds": len(v),
                 "final_mean": float(v.mean()),
                 "final_iqm": float(stats.iqm(v)),
@@ -110,16 +115,17 @@ def leaderboard(per_seed: pd.DataFrame, costs: dict) -> pd.DataFrame:
 
 def to_markdown(table: pd.DataFrame) -> str:
     lines = ["# Leaderboard", "",
-             f"Per setting, methods ranked by mean final return (last {FINAL_EPISODES} episodes; fixed policies: mean "
-             "evaluation return) over seeds, with a 95% bootstrap CI, the IQM, and the rank's uncertainty "
-             f"over {N_BOOT} bootstrap resamples of the seeds.", ""]
+             "Per setting, methods ranked by mean final return over seeds: the greedy evaluation after the last "
+             "training episode (fixed policies: their evaluation mean), or for runs without evaluation checkpoints "
+             f"the last {FINAL_EPISODES} training episodes; with a 95% bootstrap CI, the IQM, and the rank's "
+             f"uncertainty over {N_BOOT} bootstrap resamples of the seeds.", ""]
     for setting, g in table.groupby("setting", sort=True):
         rows = [[r["rank"], f"{r['label']}{' (fixed)' if r['kind'] == 'fixed policy' else ''}", f"{r['final_mean']:.1f}",
                  f"[{r['ci_low']:.1f}, {r['ci_high']:.1f}]", f"{r['final_iqm']:.1f}", f"{r['mean_rank']:.2f}",
                  f"{r['p_rank1']:.2f}", r["seeds"], f"{r.get('env_steps', 0):,}",
                  f"{r.get('wall_time_s', float('nan')):.0f}", r.get("machine", ""), r.get("demonstrations", 0)]
                 for _, r in g.iterrows()]
-        lines += [f"## {setting}", "",
+        lines += [f"## {setting}", "", f"Scored by {g['scored_by'].iloc[0]}.", "",
                   markdown_table(["rank", "method", "final (mean)", "95% CI", "IQM", "mean rank", "P(rank 1)", "seeds",
                                   "env steps", "wall time (s)", "machine", "demonstrations"], rows), ""]
     return "\n".join(lines)

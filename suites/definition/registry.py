@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,7 @@ GUIDES = ("none", "switch", "concat")
 ESTIMATORS = ("mle", "bdeu")
 THRESHOLD_SOURCES = ("niw", "paper")
 ENVS = ("cartpole", "catcher", "flappybird")
-PHYSICS_FIELDS = ("pole_length", "cart_mass")
+PHYSICS_FIELDS = ("pole_length", "cart_mass", "pole_mass", "gravity", "force_mag", "tau")  # suites.envs.cartpole.PHYSICS
 
 
 # ---------------------------------------------------------------------------------------------- tasks
@@ -266,7 +267,11 @@ def list_suites() -> list[str]:
 def _physics(place: Place, table: Any, task: Task) -> dict:
     allowed = PHYSICS_FIELDS if task.env == "cartpole" else ()
     table = table_of(place, table, allowed)
-    return {**task.physics, **{k: check_value(place, k, v, float, minimum=1e-6) for k, v in table.items()}}
+    values = {k: check_value(place, k, v, float, minimum=1e-6) for k, v in table.items()}
+    for k, v in values.items():
+        if not math.isfinite(v):
+            place.fail_here(k, f"must be a positive finite number, got {v!r}")
+    return {**task.physics, **values}
 
 
 def _method_list(place: Place, key: str, names: Any, methods: dict) -> tuple[str, ...]:

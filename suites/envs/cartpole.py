@@ -1,30 +1,61 @@
-"""Gymnasium CartPole-v1 with settable physics (the generalization setting's source and target MDPs)."""
+"""Gymnasium CartPole-v1 with settable physics (the generalization setting's source and target MDPs).
+
+The settable parameters are CARL's contextual CartPole's: pole length, cart mass, pole mass,
+gravity, force magnitude and time step. Their defaults are gymnasium's, so a task that sets none of
+them is CartPole-v1 bit for bit.
+"""
 
 from __future__ import annotations
+
+import math
 
 import gymnasium as gym
 
 DEFAULT_POLE_LENGTH = 1.0  # full length in metres; gymnasium stores half of it as `length`
 DEFAULT_CART_MASS = 1.0  # kg
+# name -> (gymnasium's default, unit): the physics a task, a setting or the CLI may set
+PHYSICS = {
+    "pole_length": (DEFAULT_POLE_LENGTH, "m, full length"),
+    "cart_mass": (DEFAULT_CART_MASS, "kg"),
+    "pole_mass": (0.1, "kg"),
+    "gravity": (9.8, "m/s^2"),
+    "force_mag": (10.0, "N, the push of either action"),
+    "tau": (0.02, "s, the Euler time step"),
+}
 
 
-def make_cartpole(pole_length: float = DEFAULT_POLE_LENGTH, cart_mass: float = DEFAULT_CART_MASS,
-                  max_episode_steps: int = 500, render_mode: str | None = None) -> gym.Env:
-    """CartPole-v1 whose pole has full length ``pole_length`` (m) and cart mass ``cart_mass`` (kg).
+def check_physics(physics: dict) -> dict:
+    """``physics`` with every value a positive finite float, or a ``ValueError`` naming the field."""
+    unknown = sorted(set(physics) - set(PHYSICS))
+    if unknown:
+        raise ValueError(f"CartPole physics {unknown[0]!r} is unknown; allowed: {', '.join(PHYSICS)}")
+    out = {}
+    for name, value in physics.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise ValueError(f"CartPole physics {name!r} must be a positive finite number ({PHYSICS[name][1]}), "
+                             f"got {value!r}")
+        out[name] = float(value)
+    return out
 
-    Only those two parameters change; gymnasium caches ``total_mass`` and ``polemass_length`` in
-    ``__init__``, so they are recomputed here.
-    """
+
+def make_cartpole(max_episode_steps: int = 500, render_mode: str | None = None, **physics) -> gym.Env:
+    """CartPole-v1 with the given physics (:data:`PHYSICS`; the rest gymnasium's defaults)."""
     env = gym.make("CartPole-v1", max_episode_steps=max_episode_steps, render_mode=render_mode)
-    set_physics(env.unwrapped, pole_length, cart_mass)
+    set_physics(env.unwrapped, **physics)
     return env
 
 
-def set_physics(core, pole_length: float = DEFAULT_POLE_LENGTH, cart_mass: float = DEFAULT_CART_MASS) -> None:
-    """Set the physics of an unwrapped CartPole (single or numpy-vectorised: same attributes)."""
-    if not pole_length > 0 or not cart_mass > 0:
-        raise ValueError(f"pole_length and cart_mass must be positive, got {pole_length}, {cart_mass}")
-    core.length = pole_length / 2.0
-    core.masscart = cart_mass
+def set_physics(core, **physics) -> None:
+    """Set the physics of an unwrapped CartPole (single or numpy-vectorised: same attributes).
+
+    Gymnasium caches ``total_mass`` and ``polemass_length`` in ``__init__``; they are recomputed here.
+    """
+    values = {name: default for name, (default, _) in PHYSICS.items()} | check_physics(physics)
+    core.length = values["pole_length"] / 2.0
+    core.masscart = values["cart_mass"]
+    core.masspole = values["pole_mass"]
+    core.gravity = values["gravity"]
+    core.force_mag = values["force_mag"]
+    core.tau = values["tau"]
     core.total_mass = core.masspole + core.masscart
     core.polemass_length = core.masspole * core.length

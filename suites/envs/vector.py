@@ -20,25 +20,20 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from baselines.vector_env import EnvList
-from suites.envs.cartpole import DEFAULT_CART_MASS, DEFAULT_POLE_LENGTH, set_physics
+from suites.envs.cartpole import set_physics
 
 
 class VectorCartPole:
     """``num_envs`` CartPole-v1 environments as numpy arrays (see the module docstring)."""
 
-    gravity = 9.8
-    masspole = 0.1
-    force_mag = 10.0
-    tau = 0.02
     x_threshold = 2.4
     theta_threshold_radians = 12 * 2 * math.pi / 360
 
-    def __init__(self, num_envs: int, pole_length: float = DEFAULT_POLE_LENGTH,
-                 cart_mass: float = DEFAULT_CART_MASS, max_episode_steps: int = 500):
+    def __init__(self, num_envs: int, max_episode_steps: int = 500, **physics):
         if num_envs < 1 or max_episode_steps < 1:
             raise ValueError("num_envs and max_episode_steps must be >= 1")
         self.num_envs, self.obs_dim, self.max_episode_steps = num_envs, 4, max_episode_steps
-        set_physics(self, pole_length, cart_mass)
+        set_physics(self, **physics)  # suites.envs.cartpole.PHYSICS; gymnasium's defaults for the rest
         self.state = np.zeros((num_envs, 4))
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.rngs: list[np.random.Generator] = []

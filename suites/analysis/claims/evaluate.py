@@ -131,7 +131,8 @@ def _families(claims: list[Claim]) -> dict[str, list[Claim]]:
 
 
 def _missing_data(arms: Arms, c: Claim) -> str:
-    gaps = []
+    """Why the claim cannot be tested on these arms ("" when it can)."""
+    absent, empty = [], []
     for e in c.elements():
         for method in (e.method, e.baseline):
             if method is None:
@@ -139,9 +140,13 @@ def _missing_data(arms: Arms, c: Claim) -> str:
             for s in e.settings:
                 cols = arms.get((s, method))
                 v = cols.get(c.metric) if cols is not None else None
-                if v is None or v.size == 0 or (np.isnan(v).all() and c.metric not in CENSORED_METRICS):
-                    gaps.append(f"{method} in {s}")
-    return ("no runs of " + ", ".join(dict.fromkeys(gaps))) if gaps else ""
+                if cols is None or cols["seed"].size == 0:
+                    absent.append(f"{method} in {s}")
+                elif v is None or (np.isnan(v).all() and c.metric not in CENSORED_METRICS):
+                    empty.append(f"{method} in {s}")  # e.g. a run made before the evaluation checkpoints
+    parts = ([f"no runs of {', '.join(dict.fromkeys(absent))}"] if absent else []) + \
+        ([f"no {c.metric} values for {', '.join(dict.fromkeys(empty))}"] if empty else [])
+    return "; ".join(parts)
 
 
 def _look(arms: Arms, claims, state: State, level_of, look: int | None, n_boot: int,
