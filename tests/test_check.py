@@ -83,3 +83,19 @@ def test_a_method_missing_from_the_new_run_fails():
 def test_gate_definition_loads():
     gate = load_suite("gate", GATE_FILE)
     assert gate.seeds >= 3 and {"ppo", "rlbnk_switch", "dqfd"} <= set(gate.methods)
+
+
+def test_checkpoint_time_leaves_the_blocks_learning_clock():
+    from suites.analysis.regression import checkpoint_seconds
+
+    def rows(seed, walls, checkpoints):
+        train = [dict(phase="train", after_episode=0, episode=e + 1, wall_time=w) for e, w in enumerate(walls)]
+        evals = [dict(phase="eval", after_episode=a, episode=k + 1, wall_time=w) for a, w in checkpoints.items()
+                 for k in range(2)]
+        return pd.DataFrame(train + evals).assign(setting="s", method="ppo", seed=seed)
+
+    # two seeds in one block; seed 0's checkpoint after episode 2 took 0.5 s, seed 1's 0.25 s, and
+    # seed 1's checkpoint after its last episode (4.0 s) ends after the block's last training row
+    records = pd.concat([rows(0, [1.0, 2.0, 3.5], {2: 2.5}), rows(1, [1.0, 2.0, 3.0], {2: 2.25, 3: 4.0})])
+    block_of = {("ppo", 0): "b", ("ppo", 1): "b"}
+    assert checkpoint_seconds(records, "s", block_of, {"b": 3.5}) == {"b": 0.75}

@@ -229,6 +229,10 @@ def test_at_least_rule():
     r = evaluate(frame(spec), [c])["maj"]
     assert r.verdict == "reproduced" and [t.verdict for t in r.tests].count("not reproduced") == 1
     assert "4/5 tests reproduced" in r.detail
+    assert r.main.verdict == "reproduced"  # the summary row shows the 4th best test for the claim
+    spec[("p3", "m")] = {"eval_return": LOW - 40}
+    r = evaluate(frame(spec), [c])["maj"]
+    assert r.verdict == "not reproduced" and r.main.verdict == "not reproduced"  # ... or one that refutes it
 
 
 def test_holm_family_counts_a_shared_test_once():

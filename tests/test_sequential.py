@@ -105,6 +105,7 @@ def test_looking_every_round_at_full_alpha_would_inflate_the_error():
             results, _ = sequential_claims(t[t["seed"] < n], FAMILY, [n], "pocock", n_boot=0)
             hit = hit or any(r.verdict == "reproduced" for r in results)
         false += hit
+    print(f"six looks at the full alpha each: false 'reproduced' rate {false / 500:.4f} over 500 null replications")
     assert false / 500 > ALPHA
 
 

@@ -5,7 +5,7 @@ per method:
      upper bound of (new - reference) lies below -margin * |reference mean| (the method is
      confidently worse by more than the margin; seed noise alone does not fail it);
    - a throughput floor on *relative speed*: each block's env steps/s (all its seeds' steps over its
-     wall time) divided by the rate of a fixed calibration workload (``suites.execution.calibration``)
+     wall time, less the time its greedy evaluation checkpoints took) divided by the rate of a fixed calibration workload (``suites.execution.calibration``)
      timed in the same worker just before and after it. The median relative speed must stay above
      ``floor`` x the reference's. A machine that is slower or busy slows the calibration alike, so
      only the learner's own slowdown fails it.
@@ -26,7 +26,7 @@ from scipy import stats
 
 from suites.analysis.metrics import per_seed_metrics
 from suites.definition.registry import CONFIG_DIR, load_suite, load_tasks
-from suites.store.phases import training_rows
+from suites.store.phases import checkpoint_rows, training_rows
 from suites.store.runs import read_manifest, read_records, trial_id, trial_info
 
 GATE_FILE = CONFIG_DIR / "gate.toml"
@@ -97,6 +97,21 @@ def calibration_rate(info: dict | None) -> float:
     return float(np.mean(rates)) if rates else math.nan
 
 
+def checkpoint_seconds(records: pd.DataFrame, setting: str, block_of: dict, block_wall: dict) -> dict:
+    """Per block: the seconds its greedy checkpoints took before its last training episode ended.
+
+    A checkpoint runs while the whole block waits, from the training row it follows to its own rows'
+    ``wall_time``; the speed floor is about learning, so those seconds leave the block's clock."""
+    train = training_rows(records, setting).set_index(["method", "seed", "episode"])["wall_time"]
+    out: dict = {}
+    for (method, seed, after), rows in checkpoint_rows(records, setting).groupby(["method", "seed", "after_episode"]):
+        block = block_of.get((method, seed))
+        end, start = float(rows["wall_time"].max()), float(train.get((method, seed, after), float("nan")))
+        if block is not None and end <= block_wall[block] and end >= start:
+            out[block] = out.get(block, 0.0) + end - start
+    return out
+
+
 def gate_metrics(run_dir: Path) -> pd.DataFrame:
     records = read_records(run_dir)
     tasks = load_tasks()
@@ -111,8 +126,12 @@ def gate_metrics(run_dir: Path) -> pd.DataFrame:
         per_seed["block"] = [(info or {}).get("block", f"{m}/{s}") for info, m, s in
                              zip(infos, per_seed["method"], per_seed["seed"])]
         wall = per_seed["env_steps"] / per_seed["steps_per_s"]
-        block_rate = per_seed["env_steps"].groupby(per_seed["block"]).transform("sum") / wall.groupby(
-            per_seed["block"]).transform("max")
+        block_wall = wall.groupby(per_seed["block"]).transform("max")
+        evaluating = checkpoint_seconds(records, setting.name, dict(zip(zip(per_seed["method"], per_seed["seed"]),
+                                                                        per_seed["block"])), block_wall.groupby(
+            per_seed["block"]).max().to_dict())
+        learning = block_wall - per_seed["block"].map(evaluating).fillna(0.0)
+        block_rate = per_seed["env_steps"].groupby(per_seed["block"]).transform("sum") / learning
         per_seed["steps_per_s"] = block_rate
         per_seed["relative_speed"] = block_rate / per_seed["calibration"]
         frames.append(per_seed[["setting", "method", "seed", "jump_start", "final", "steps_per_s", "calibration",

@@ -228,15 +228,18 @@ def learner_records(spec: dict, task, knowledge):
     raise ValueError(f"unknown learner {learner!r}")
 
 
-def checkpoint_rows(spec: dict, seed: int, policy, venv, after: dict, start: float) -> list[dict]:
+def checkpoint_rows(spec: dict, seed: int, policy, venv, after: dict) -> list[dict]:
     """EVAL_EPISODES greedy episodes of a seed's policy in ``venv`` (EVAL_EPISODES rows of the
     setting's MDP, its wrapper included), right after its training row ``after``.
 
     Runs while the learner waits at the yield of that episode, on a separate environment, and only
     reads the policy's weights: the training that follows sees the same state and random streams.
-    ``env_steps`` is the training's steps so far (the evaluation's own are ``length``)."""
+    ``env_steps`` is the training's steps so far (the evaluation's own are ``length``); ``wall_time``
+    is on the learner's clock, the training row's plus the evaluation's seconds, so the gate can
+    take a checkpoint's duration out of a block's learning time."""
+    began = time.perf_counter()
     result = greedy_episodes(policy.decide_batch, venv, checkpoint_seeds(seed))
-    wall = time.perf_counter() - start
+    wall = after["wall_time"] + time.perf_counter() - began
     return [{"setting": spec["setting"]["name"], "phase": "eval", "after_episode": after["episode"], "episode": k + 1,
              "env_steps": after["env_steps"], "length": int(result["length"][k]),
              "true_return": float(result["true_return"][k]), "agent_return": float(result["agent_return"][k]),
@@ -307,7 +310,7 @@ def run_trial(spec: dict) -> dict:
             row = {"setting": spec["setting"]["name"], "phase": phase, "after_episode": 0, **rec.as_dict()}
             rows[i].append(row)
             if rec.episode in evaluated:  # the learner waits here, with seed i's weights as of this episode
-                rows[i] += checkpoint_rows(spec, seeds[i], policy_of(i), checkpoint_env, row, start)
+                rows[i] += checkpoint_rows(spec, seeds[i], policy_of(i), checkpoint_env, row)
             if rec.episode == episodes:  # this seed is done: its policy is final, its records complete
                 if spec["setting"]["noise"]:
                     rows[i] += noise_rows(spec, seeds[i], task, policy_of(i), episodes if learns else 0, start)

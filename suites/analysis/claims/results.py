@@ -55,10 +55,16 @@ class ClaimResult:
 
     @property
     def main(self) -> ElementResult | None:
-        """The test shown in a one-row summary: the one deciding the claim (the k-th best for a claim
-        over several tests), or the only one."""
+        """The test shown in a one-row summary: for a claim that failed, its most significant test
+        against it; otherwise the k-th most significant test for it (k = the tests the claim needs),
+        the one that decides whether it holds."""
         if not self.tests:
             return None
-        k = self.claim.required
-        ranked = sorted(self.tests, key=lambda t: (math.inf if math.isnan(t.p_for_adj) else t.p_for_adj))
-        return ranked[min(k, len(ranked)) - 1]
+
+        def p(value: float) -> float:
+            return math.inf if math.isnan(value) else value
+
+        if self.verdict == "not reproduced":
+            return min((t for t in self.tests if t.verdict == "not reproduced"), key=lambda t: p(t.p_against_adj))
+        ranked = sorted(self.tests, key=lambda t: p(t.p_for_adj))
+        return ranked[min(self.claim.required, len(ranked)) - 1]
