@@ -23,6 +23,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 
 from suites.analysis import metrics, stats  # noqa: E402
 from suites.definition.registry import noise_names  # noqa: E402
+from suites.store.phases import is_checkpoint  # noqa: E402
 
 SMOOTH = 10  # episodes in the moving average drawn in the figures
 CONFIDENCE = 0.95
@@ -107,15 +108,9 @@ def mean_ci(stack: np.ndarray, confidence: float = CONFIDENCE, n_boot: int = N_B
 
 
 def split_evals(evals: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(fixed-policy rows, learners' greedy checkpoint rows) of a panel's ``phase == "eval"`` rows.
-
-    Checkpoints have ``after_episode >= 1``; fixed policies ``after_episode == 0``. Runs recorded
-    before the column existed (absent, or NaN after concatenation with newer runs) hold fixed-policy
-    evaluations only.
-    """
-    if "after_episode" not in evals:
-        return evals, evals.iloc[:0]
-    checkpoint = evals["after_episode"].fillna(0) >= 1
+    """(fixed-policy rows, learners' greedy checkpoint rows) of a panel's ``phase == "eval"`` rows
+    (the rule: :func:`suites.store.phases.is_checkpoint`)."""
+    checkpoint = is_checkpoint(evals)
     return evals[~checkpoint], evals[checkpoint]
 
 

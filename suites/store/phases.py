@@ -25,14 +25,22 @@ def training_rows(records: pd.DataFrame, setting: str) -> pd.DataFrame:
     return records[(records["setting"] == setting) & (records["phase"] == "train")]
 
 
+def is_checkpoint(evals: pd.DataFrame) -> pd.Series:
+    """Which evaluation rows are a learner's greedy checkpoints (``after_episode`` >= 1); rows from
+    before the column existed (absent, or NaN after concatenation with newer runs) are not."""
+    if "after_episode" not in evals:
+        return pd.Series(False, index=evals.index)
+    return evals["after_episode"].fillna(0) >= 1
+
+
 def checkpoint_rows(records: pd.DataFrame, setting: str) -> pd.DataFrame:
     evals = records[(records["setting"] == setting) & (records["phase"] == "eval")]
-    return evals[evals["after_episode"] >= 1]
+    return evals[is_checkpoint(evals)]
 
 
 def fixed_policy_rows(records: pd.DataFrame, setting: str) -> pd.DataFrame:
     evals = records[(records["setting"] == setting) & (records["phase"] == "eval")]
-    return evals[evals["after_episode"] == 0]
+    return evals[~is_checkpoint(evals)]
 
 
 def noise_rows(records: pd.DataFrame, setting: dict) -> pd.DataFrame:
