@@ -4,7 +4,9 @@ A 2x64 Tanh network (``baselines.mlp.mlp``) trained with cross entropy on the de
 (obs, action) pairs, minibatch Adam, on a shuffled split: ``val_fraction`` of the pairs are held out
 and training stops when the held-out loss has not improved for ``patience`` epochs; the weights of
 the best held-out epoch are kept. The policy acts greedily through a numpy copy of the network.
-BC never sees a reward, so the suites evaluate it as a flat line.
+BC never sees a reward, so the suites evaluate it as a flat line. With ``obs_scale`` (a
+:class:`baselines.obs_scale.ObsScale`, off by default) it trains on scaled observations and the
+policy scales the raw observations it is given.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import torch
 from torch import nn
 
 from baselines.mlp import NumpyMLP, mlp, set_torch_threads
+from baselines.obs_scale import ObsScale
 
 
 @dataclass
@@ -51,15 +54,19 @@ class BCPolicy:
     best_epoch: int  # the epoch whose weights were kept (1-based)
     heldout_index: np.ndarray  # rows of the demonstrations held out (never trained on)
     history: list = field(default_factory=list)  # (epoch, train loss, held-out loss) per epoch
+    obs_scale: ObsScale | None = None  # what training scaled the observations with; applied to raw obs here
+
+    def _inputs(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(obs if self.obs_scale is None else self.obs_scale(obs), dtype=np.float64)
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> int:
-        return int(np.argmax(self.net(np.asarray(obs, dtype=np.float64))))
+        return int(np.argmax(self.net(self._inputs(obs))))
 
     def __call__(self, obs: np.ndarray) -> int:
         return self.act(obs)
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        return np.argmax(self.net(np.asarray(obs, dtype=np.float64)), axis=1)
+        return np.argmax(self.net(self._inputs(obs)), axis=1)
 
 
 def _evaluate(net: nn.Module, x: torch.Tensor, y: torch.Tensor) -> tuple[float, float]:
@@ -72,8 +79,10 @@ def _evaluate(net: nn.Module, x: torch.Tensor, y: torch.Tensor) -> tuple[float, 
     return loss, acc
 
 
-def train_bc(demos, n_actions: int, config: BCConfig | None = None, seed: int = 0) -> BCPolicy:
-    """Train on ``demos`` (any object with ``obs`` (N, d) and ``actions`` (N,) arrays)."""
+def train_bc(demos, n_actions: int, config: BCConfig | None = None, seed: int = 0,
+             obs_scale: ObsScale | None = None) -> BCPolicy:
+    """Train on ``demos`` (any object with ``obs`` (N, d) and ``actions`` (N,) arrays), their
+    observations scaled by ``obs_scale`` if given."""
     set_torch_threads()
     cfg = config or BCConfig()
     torch.manual_seed(seed)
@@ -84,6 +93,10 @@ def train_bc(demos, n_actions: int, config: BCConfig | None = None, seed: int = 
         raise ValueError(f"need obs (N, d) and actions (N,), got {obs.shape} and {actions.shape}")
     if actions.min() < 0 or actions.max() >= n_actions:
         raise ValueError(f"actions outside [0, {n_actions})")
+    if obs_scale is not None:
+        if obs_scale.dim != obs.shape[1]:
+            raise ValueError(f"obs_scale has dimension {obs_scale.dim}, the observations {obs.shape[1]}")
+        obs = obs_scale(obs)
     perm = rng.permutation(len(obs))
     n_val = int(round(cfg.val_fraction * len(obs)))
     if cfg.val_fraction > 0 and len(obs) >= 2:
@@ -130,5 +143,5 @@ def train_bc(demos, n_actions: int, config: BCConfig | None = None, seed: int = 
     return BCPolicy(
         net=NumpyMLP.from_module(net), n_actions=n_actions, train_accuracy=train_acc, heldout_accuracy=val_acc,
         train_loss=train_loss, heldout_loss=val_loss, epochs=epoch, best_epoch=best_epoch,
-        heldout_index=np.sort(val_idx), history=history,
+        heldout_index=np.sort(val_idx), history=history, obs_scale=obs_scale,
     )

@@ -58,6 +58,10 @@ prioritized draw (prefix sums, one ``searchsorted`` per seed), ~10 us Adam (13 p
 shared by the seeds). numpy's BLAS is held to one thread (``set_blas_threads``), as torch is.
 
 The replay (demonstrations included) is not part of ``state_dict``, as PPO's rollout is not.
+
+``obs_scale`` (a :class:`baselines.obs_scale.ObsScale`, off by default) rescales every observation
+before the Q-network sees it: acting, the replay (agent and demonstration transitions are stored
+scaled) and the greedy policies, which take raw observations.
 """
 
 from __future__ import annotations
@@ -65,12 +69,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Iterator, Sequence
 
 import numpy as np
 import torch
 
 from baselines.mlp import mlp, set_torch_threads
+from baselines.obs_scale import ObsScale
 from baselines.records import EpisodeRecord
 from baselines.replay import Batch, NStepBuffer, PrioritizedReplay, demo_transitions
 from baselines.vector_env import as_vector
@@ -337,18 +343,20 @@ class DQfD:
 
     ``demos``: any object with arrays obs, actions, rewards, next_obs, terminated, truncated
     (consecutive transitions of expert episodes, in order), or None for plain prioritized double DQN
-    with n-step returns.
+    with n-step returns. ``obs_scale``: an optional fixed input scaling (raw observations in, as everywhere).
     """
 
     def __init__(self, obs_dim: int, n_actions: int, config: DQfDConfig | None = None,
-                 seeds: Sequence[int] = (0,), demos=None):
+                 seeds: Sequence[int] = (0,), demos=None, obs_scale: ObsScale | None = None):
         set_torch_threads()
         set_blas_threads()
         cfg = self.config = config or DQfDConfig()
         self.seeds = [int(s) for s in seeds]
         if not self.seeds:
             raise ValueError("DQfD needs at least one seed")
-        self.obs_dim, self.n_actions = obs_dim, n_actions
+        if obs_scale is not None and obs_scale.dim != obs_dim:
+            raise ValueError(f"obs_scale has dimension {obs_scale.dim}, the observations {obs_dim}")
+        self.obs_dim, self.n_actions, self.obs_scale = obs_dim, n_actions, obs_scale
         n = self.n_seeds = len(self.seeds)
         self.layout = Layout(obs_dim, n_actions, cfg.hidden)
         theta = np.zeros((n, self.layout.size), dtype=np.float32)
@@ -361,6 +369,10 @@ class DQfD:
         self.pretrained = np.zeros(n, dtype=bool)
         if demos is not None and np.any(np.asarray(demos.actions) >= n_actions):
             raise ValueError("demonstration actions outside [0, n_actions)")
+        if demos is not None and obs_scale is not None:  # the replay holds what the network sees
+            demos = SimpleNamespace(obs=obs_scale(demos.obs), next_obs=obs_scale(demos.next_obs),
+                                    actions=demos.actions, rewards=demos.rewards, terminated=demos.terminated,
+                                    truncated=demos.truncated)
         demo_rows = demo_transitions(demos, cfg.n_step, cfg.gamma) if demos is not None else []
         self.replay = PrioritizedReplay(n, obs_dim, demo_rows, cfg.buffer_size, cfg.alpha, cfg.eps_a, cfg.eps_d,
                                         block=cfg.tree_block)
@@ -370,9 +382,13 @@ class DQfD:
         self._positions = _Positions()
 
     # ----------------------------------------------------------------- acting
+    def inputs(self, obs: np.ndarray) -> np.ndarray:
+        """The network's float32 inputs for raw observations (any leading shape): ``obs_scale``'d, if set."""
+        return np.asarray(obs, dtype=np.float32) if self.obs_scale is None else self.obs_scale(obs)
+
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """Greedy actions, row i of obs (S, d) through seed i's network -> (S,)."""
-        return self._greedy(self.nets, np.asarray(obs, dtype=np.float32))
+        """Greedy actions, row i of raw obs (S, d) through seed i's network -> (S,)."""
+        return self._greedy(self.nets, self.inputs(obs))
 
     def _greedy(self, nets: Nets, obs: np.ndarray) -> np.ndarray:
         return greedy(stacked_forward(nets.mats, with_ones(obs[:, :, None])))[:, 0]
@@ -441,7 +457,7 @@ class DQfD:
         actions = np.zeros(n, dtype=np.int64)
         sid = np.arange(n)  # the running seeds; `nets` holds their rows (the full stack while all run)
         nets = self.nets
-        obs = np.asarray(venv.reset(self.seeds), dtype=np.float32)
+        obs = self.inputs(venv.reset(self.seeds))  # from here on obs and next_obs are network inputs
         t = 0  # env steps so far: the same for every running seed (they all started together)
         while True:
             u = uniforms.next(sid)
@@ -452,7 +468,7 @@ class DQfD:
                 act = np.where(explore, np.minimum((u[:, 1] * n_act).astype(np.int64), n_act - 1), act)
             actions[sid] = act
             next_obs, reward, terminated, truncated, true = venv.step(actions, active)
-            next_obs = np.asarray(next_obs, dtype=np.float32)
+            next_obs = self.inputs(next_obs)
             term, trunc = np.asarray(terminated[sid], dtype=bool), np.asarray(truncated[sid], dtype=bool)
             replay.add(*acc.push(sid, o, act, reward[sid], next_obs[sid], term, trunc))
             t += 1
@@ -494,7 +510,7 @@ class DQfD:
                     return
                 nets = self.nets.take(sid)  # the still running seeds go on in a smaller stack
             if (done & active).any():
-                obs = np.asarray(venv.reset_done(done & active), dtype=np.float32)
+                obs = self.inputs(venv.reset_done(done & active))
 
     # ----------------------------------------------------------------- update
     def train_step(self, nets: Nets, sid: np.ndarray, u: np.ndarray, beta: np.ndarray) -> dict:
@@ -640,8 +656,8 @@ class GreedyPolicy:
         self.agent, self.i = agent, i
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        """(N, d) -> (N, A), or (d,) -> (A,)."""
-        x = np.asarray(obs, dtype=np.float32)
+        """Raw observations (N, d) -> (N, A), or (d,) -> (A,)."""
+        x = self.agent.inputs(obs)
         nets = self.agent.nets
         mats = nets.layout.views(nets.theta[self.i: self.i + 1])  # a stack of one
         q = stacked_forward(mats, with_ones(np.atleast_2d(x).T[None]))[0].T

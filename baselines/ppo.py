@@ -36,6 +36,10 @@ on (the paper's Algorithm 2 lines 10-11), but their rewards still count in the r
 steps before them, because the returns are computed over the whole trajectory before the guide's
 steps are masked out. ``store_knowledge_steps=True`` is the authors' script instead: guide steps are
 trained on too, with the guide's confidence as their old probability.
+
+``obs_scale`` (a :class:`baselines.obs_scale.ObsScale`, off by default) rescales what the actor and
+the critic see; a guide still answers on the raw observation (RLBNK-concat's input is then
+[scale(s), p(s)], RLBNK-switch advises on s), since its knowledge module was fitted on raw states.
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ import torch
 from torch import nn
 
 from baselines.mlp import NumpyMLP, keep_freed_memory, mlp, set_torch_threads
+from baselines.obs_scale import ObsScale
 from baselines.records import EpisodeRecord
 from baselines.vector_env import as_vector
 
@@ -88,6 +93,8 @@ class Guide(Protocol):
     extra_dim: int
 
     def augment_batch(self, obs: np.ndarray) -> np.ndarray: ...
+
+    def extra_batch(self, obs: np.ndarray) -> np.ndarray: ...  # what augment_batch appends (obs_scale)
 
     def advise_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None: ...
 
@@ -226,14 +233,16 @@ class PPO:
     """PPO for a block of seeds; ``learn`` yields (seed index, :class:`EpisodeRecord`) per finished episode."""
 
     def __init__(self, obs_dim: int, n_actions: int, config: PPOConfig | None = None,
-                 seeds: Sequence[int] = (0,), guide: Guide | None = None):
+                 seeds: Sequence[int] = (0,), guide: Guide | None = None, obs_scale: ObsScale | None = None):
         set_torch_threads()
         keep_freed_memory()
         self.config = cfg = config or PPOConfig()
         self.seeds = [int(s) for s in seeds]
         if not self.seeds:
             raise ValueError("PPO needs at least one seed")
-        self.n_actions, self.guide = n_actions, guide
+        if obs_scale is not None and obs_scale.dim != obs_dim:
+            raise ValueError(f"obs_scale has dimension {obs_scale.dim}, the observations {obs_dim}")
+        self.n_actions, self.guide, self.obs_scale = n_actions, guide, obs_scale
         self.in_dim = obs_dim + (guide.extra_dim if guide is not None else 0)
         self.layout = Layout(self.in_dim, n_actions, cfg.hidden)
         rows = []
@@ -258,8 +267,14 @@ class PPO:
 
     # ----------------------------------------------------------------- acting
     def inputs(self, obs: np.ndarray) -> np.ndarray:
-        """The actors' inputs for observations (S, d): the guide's augmentation, if any."""
-        x = self.guide.augment_batch(obs) if self.guide is not None else obs
+        """The networks' inputs for raw observations (S, d) (or (N, d)): the guide's augmentation, if
+        any, of the observations scaled by ``obs_scale``, if any (the guide's part from the raw ones)."""
+        if self.obs_scale is None:
+            x = self.guide.augment_batch(obs) if self.guide is not None else obs
+            return np.asarray(x, dtype=np.float32)
+        x = self.obs_scale(obs)
+        if self.guide is not None:
+            x = np.concatenate([x, self.guide.extra_batch(obs)], axis=1)
         return np.asarray(x, dtype=np.float32)
 
     def logits(self, x: np.ndarray) -> np.ndarray:
@@ -477,7 +492,8 @@ class PPO:
 
 class GreedyPolicy:
     """One seed of a :class:`PPO` block as a greedy policy: ``act(obs)``, ``act_batch(obs (N, d))`` and
-    ``decide_batch`` (the actions and where the guide chose them)."""
+    ``decide_batch`` (the actions and where the guide chose them), on raw observations (the agent's
+    ``obs_scale`` applies)."""
 
     def __init__(self, agent: PPO, i: int):
         self.agent, self.i = agent, i

@@ -4,7 +4,8 @@ A guide answers two questions per step, for a batch of observations (N, d), one 
 seam the PPO learner in ``baselines.ppo`` calls):
 
 - ``augment_batch(obs)``: the refine module's input. RLBNK-concat (eq. 18) feeds [s, p]; RLBNK-switch
-  feeds s.
+  feeds s. ``extra_batch(obs)`` is the part after s alone (p, or (N, 0)): a learner that rescales s
+  (``baselines.obs_scale``) builds [scale(s), extra_batch(s)], the knowledge module still seeing raw s.
 - ``advise_batch(obs)``: the actions that override the refine module, their confidence and where they
   do, or None. RLBNK-switch (eq. 19) lets the knowledge module act with argmax(p) when max(p) > threshold.
 
@@ -27,8 +28,12 @@ class ConcatPolicy:
         self.knowledge = knowledge
         self.extra_dim = knowledge.n_actions
 
+    def extra_batch(self, obs: np.ndarray) -> np.ndarray:
+        """p (N, |A|) for raw observations (N, d): the columns ``augment_batch`` appends."""
+        return self.knowledge.batch(obs)
+
     def augment_batch(self, obs: np.ndarray) -> np.ndarray:
-        return np.concatenate([obs, self.knowledge.batch(obs)], axis=1)
+        return np.concatenate([obs, self.extra_batch(obs)], axis=1)
 
     def advise_batch(self, obs: np.ndarray) -> None:
         return None
@@ -44,6 +49,10 @@ class SwitchPolicy:
         self.knowledge = knowledge
         self.threshold = threshold
         self.extra_dim = 0
+
+    def extra_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Nothing: the refine module sees s alone, (N, 0)."""
+        return np.zeros((len(obs), 0), dtype=np.float32)
 
     def augment_batch(self, obs: np.ndarray) -> np.ndarray:
         return obs

@@ -101,10 +101,16 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--update", action="store_true", help="write the reference from this run instead")
     check.add_argument("--num-cpus", type=_positive_int, help="CPUs of the local Ray (default: all)")
 
-    expert = sub.add_parser("expert", help="train the PPO expert of a task (writes suites/experts/<task>-ppo.npz)")
+    expert = sub.add_parser("expert", help="train a PPO expert of a task (writes suites/experts/<task>-<name>.npz)")
     expert.add_argument("action", choices=["train"])
     expert.add_argument("task", choices=["cartpole"])
     expert.add_argument("--seed", type=int, default=0)
+    expert.add_argument("--target", type=_expert_target, default=500.0,
+                        help="greedy mean return to aim at, in (0, 500]; below 500 the first checkpoint within "
+                             "+-20%% of it is kept (default 500: all evaluation episodes reach the time limit)")
+    expert.add_argument("--name", default="ppo",
+                        help="expert name, file <task>-<name>.npz (default ppo; a target below 500 needs "
+                             "another, e.g. ppo100)")
     return parser
 
 
@@ -224,12 +230,30 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def _expert_target(text: str) -> float:
+    from suites.experts.train import check_target
+
+    try:
+        return check_target(float(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc) if "must lie" in str(exc) else f"not a number: {text!r}") from None
+
+
 def cmd_expert(args) -> int:
     from suites.experts import HERE
-    from suites.experts.train import train_cartpole_expert
+    from suites.experts.train import ExpertTrainingError, check_name, train_cartpole_expert
 
+    try:
+        check_name(args.name, args.target)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     check_writable(HERE, "expert folder")
-    train_cartpole_expert(seed=args.seed)
+    try:
+        train_cartpole_expert(seed=args.seed, target=args.target, name=args.name)
+    except ExpertTrainingError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -221,13 +221,16 @@ def test_resume_with_a_corrupt_knowledge_module(tmp_path):
 
 @pytest.mark.slow
 def test_smoke_run_of_every_suite(tmp_path):
-    """`all` includes every suite: each setting of each suite runs through the CLI at a tiny budget."""
-    from suites.definition.registry import list_suites, load_suite
+    """`all` includes every suite of the paper's settings: each setting of each runs through the CLI at a
+    tiny budget (the studies beyond the paper have smoke tests of their own)."""
+    from suites.definition.registry import DEFS_DIR, list_suites, load_suite, read_file
 
+    included = read_file(DEFS_DIR / "all.toml")["include"]
+    assert set(list_suites()) - set(included) - {"all"} == set(BEYOND_THE_PAPER)
     out = cli("run", "all", "--smoke", "--num-cpus", "2", "--out", str(tmp_path / "all"))
     assert out.returncode == 0, out.stdout + out.stderr
     records = pd.read_parquet(tmp_path / "all" / "records.parquet")
-    for name in list_suites():
+    for name in included:
         for setting in load_suite(name).settings:
             got = records[records["setting"] == setting.name]
             assert set(got["method"]) == set(setting.methods), (name, setting.name)
@@ -238,6 +241,31 @@ def test_smoke_run_of_every_suite(tmp_path):
         p.name for p in report.iterdir()}
     again = cli("report", str(tmp_path / "all"), str(tmp_path / "all"))  # several folders at once
     assert again.returncode == 0, again.stderr
+
+
+BEYOND_THE_PAPER = ("sensitivity", "cartpole_v0", "obs_norm")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", BEYOND_THE_PAPER)
+def test_smoke_run_of_the_studies_beyond_the_paper(tmp_path, name):
+    """Every setting and method of the sensitivity, CartPole-v0 and observation-scaling suites runs, and
+    the report shows what each is for (the heatmaps, the rescaled claims, the FlappyBird claims)."""
+    from suites.definition.registry import load_suite
+
+    out = cli("run", name, "--smoke", "--num-cpus", "2", "--out", str(tmp_path / name))
+    assert out.returncode == 0, out.stdout + out.stderr
+    records = pd.read_parquet(tmp_path / name / "records.parquet")
+    for setting in load_suite(name).settings:
+        assert set(records[records["setting"] == setting.name]["method"]) == set(setting.methods), setting.name
+    report = (tmp_path / name / "report" / "report.md").read_text()
+    claims = pd.read_csv(tmp_path / name / "report" / "claims.csv")
+    if name == "sensitivity":
+        assert "![heatmaps](fig_sensitivity_heatmaps.png)" in report and "### Where the Figure 7" in report
+    elif name == "cartpole_v0":
+        assert claims["id"].str.startswith("fig7@cartpole_v0-").any() and claims["id"].str.startswith("fig8@cartpole_v0-").any()
+    else:
+        assert claims["id"].str.startswith("fig7@flappybird_obsnorm-").any()
 
 
 def test_output_into_a_closed_pipe_is_quiet():

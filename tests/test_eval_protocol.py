@@ -33,7 +33,7 @@ def spec_for(prepared, method, run_dir, seeds=(0,)):
     _, the_plan, artifacts = prepared
     t = next(t for t in the_plan.trials if t.setting.name == "cartpole" and t.method.name == method)
     return make_spec(run_dir, "normal", t.setting, t.method, list(seeds), t.episodes, t.params,
-                     *artifacts[("cartpole", method)])
+                     *artifacts[("cartpole", method, None)])
 
 
 def seed_records(run_dir, spec, seed):

@@ -9,7 +9,7 @@ from suites.store import phases
 from suites.store import runs as results
 from suites.store.knowledge import ArtifactError
 from suites.definition.registry import load_suite
-from suites.execution.runner import plan, prepare_artifacts
+from suites.execution.runner import artifact_key, plan, prepare_artifacts
 from suites.execution.trial import block_id, make_spec, run_trial
 
 
@@ -25,7 +25,7 @@ def spec_for(prepared, method, run_dir=None, seeds=(0,)):
     base_dir, the_plan, artifacts = prepared
     t = next(t for t in the_plan.trials if t.method.name == method)
     return make_spec(run_dir or base_dir, "normal", t.setting, t.method, list(seeds), t.episodes, t.params,
-                     *artifacts[(t.setting.name, t.method.name)])
+                     *artifacts[artifact_key(t)])
 
 
 def seed_file(run_dir, spec, seed=None):
@@ -91,7 +91,7 @@ def planned(suite, run_dir, setting=None, method=None, seeds=(0,)):
     the_plan = plan(load_suite(suite), seeds=1, smoke=True)
     artifacts = prepare_artifacts(the_plan, run_dir, log=lambda *_: None)
     specs = [make_spec(run_dir, suite, t.setting, t.method, list(seeds), t.episodes, t.params,
-                       *artifacts[(t.setting.name, t.method.name)], noise_rollouts=t.setting.noise_rollouts)
+                       *artifacts[artifact_key(t)], noise_rollouts=t.setting.noise_rollouts)
              for t in the_plan.trials
              if (setting is None or t.setting.name == setting) and (method is None or t.method.name == method)]
     return specs

@@ -13,7 +13,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from suites.analysis import sensitivity
 from suites.analysis.claims import VERDICTS, evaluate_claims, results_frame, sequential_claims, verdict_markdown
+from suites.analysis.claims.variants import with_variants
 from suites.analysis.figures import SMOOTH, group_figure, label, method_colors
 from suites.analysis.html import markdown_to_html
 from suites.analysis.improvement import poi_figure
@@ -142,6 +144,7 @@ def claim_results(records: pd.DataFrame, manifest: dict, claims: list, tasks: di
     """Every registered claim on the run: one look at each claim's alpha, or for an adaptive run the
     replay of its looks with alpha spending (the runner decided its rounds with the same function)."""
     solved = {name: t.solved_return for name, t in tasks.items()}
+    claims = with_variants(claims, manifest["suite"]["settings"], tasks)
     table = per_seed_table(records, manifest["suite"]["settings"], solved)
     adaptive = manifest.get("adaptive")
     if adaptive:
@@ -249,8 +252,10 @@ def make_report(run_dir: Path, log=print) -> Path:
         groups.setdefault(setting.get("suite") or suite["name"], []).append(setting)
     all_metrics = []
     for group, settings in groups.items():
-        figure = group_figure(group, settings, records, methods, colors, out)
-        lines += [f"## {group}", "", f"![{group}]({figure})", ""]
+        crossed = sensitivity.has_factors(settings)  # dozens of cells: the sensitivity section shows them
+        if not crossed:
+            figure = group_figure(group, settings, records, methods, colors, out)
+            lines += [f"## {group}", "", f"![{group}]({figure})", ""]
         for setting in settings:
             name = setting["name"]
             task = tasks[setting["task"]]
@@ -259,6 +264,8 @@ def make_report(run_dir: Path, log=print) -> Path:
                                         checkpoint_rows(records, name))
             per_seed.insert(0, "setting", name)
             all_metrics += [per_seed, per_seed_evals(fixed)]
+            if crossed:
+                continue
             lines += [f"### Setting `{name}` ({setting.get('figure', '')})", "", describe_setting(setting), "",
                       summary_table(per_seed, fixed, methods, task.solved_return), ""]
             if setting.get("noise"):
@@ -284,7 +291,8 @@ def make_report(run_dir: Path, log=print) -> Path:
             lines += knowledge_section(run_dir, manifest, name, methods)
     table = pd.concat(all_metrics, ignore_index=True) if all_metrics else pd.DataFrame()
     table.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
-    poi = poi_figure(table, out, methods, [s["name"] for s in suite["settings"]]) if len(table) else None
+    crossed = sensitivity.has_factors(suite["settings"])  # a panel per cell would be unreadable
+    poi = poi_figure(table, out, methods, [s["name"] for s in suite["settings"]]) if len(table) and not crossed else None
     if poi:
         lines += ["## Probability of improvement over PPO", "", f"![P(X > PPO)]({poi})", "",
                   "P(X > PPO): the chance that a random seed of method X ends above a random seed of PPO (ties "
@@ -297,7 +305,11 @@ def make_report(run_dir: Path, log=print) -> Path:
     results = claim_results(records, manifest, claims, tasks)
     results_frame(results).to_csv(out / "claims.csv", index=False, float_format="%.6g")
     claims_text = claims_lines(results, manifest)
-    at = lines.index("## " + next(iter(groups))) if groups else len(lines)
+    if crossed:
+        solved = {name: t.solved_return for name, t in tasks.items()}
+        lines += sensitivity.section(per_seed_table(records, suite["settings"], solved), suite["settings"], tasks,
+                                     methods, claims, out)
+    at = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))
     lines[at:at] = claims_text
     text = "\n".join(lines) + "\n"
     (out / "report.md").write_text(text)

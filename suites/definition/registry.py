@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +46,11 @@ ESTIMATORS = ("mle", "bdeu")
 THRESHOLD_SOURCES = ("niw", "paper")
 ENVS = ("cartpole", "catcher", "flappybird")
 PHYSICS_FIELDS = ("pole_length", "cart_mass", "pole_mass", "gravity", "force_mag", "tau")  # suites.envs.cartpole.PHYSICS
+DEMO_MODES = ("shared", "per_seed")  # one demonstration set for all seeds (the paper) or one per seed
+OBS_NORMS = ("none", "ranges")  # network inputs: raw, or each coordinate mapped from the task's obs range to [-1, 1]
+# setting fields a `cross` table may vary; the short names make the generated setting names
+CROSS_FIELDS = {"expert": "expert", "expert_epsilon": "eps", "demo_pairs": "pairs", "demos": "demos",
+                "switch_threshold": "lambda", "knowledge_thresholds": "thresholds", "obs_norm": "obsnorm"}
 
 
 # ---------------------------------------------------------------------------------------------- tasks
@@ -68,6 +74,9 @@ class Task:
     offset: tuple | None = None
     env_kwargs: dict = field(default_factory=dict)
     action_order: tuple[int, ...] | None = None  # actions listed left to right, when not 0..n-1
+    obs_low: tuple[float, ...] | None = None  # the observation ranges obs_norm = "ranges" maps to [-1, 1]
+    obs_high: tuple[float, ...] | None = None
+    variant_of: str = ""  # a variant of another task (CartPole-v0 of CartPole-v1): that task's fields, changed
 
     def physical_rank(self, actions):
         """Action indices -> their rank in the physical order (the NIW distance needs that order)."""
@@ -103,12 +112,30 @@ def _task(place: Place, name: str, table: Any) -> Task:
     for key in ("projection", "offset"):
         if values.get(key) is not None:
             values[key] = tuple(tuple(r) if isinstance(r, list) else r for r in values[key])
+    low, high = values.get("obs_low"), values.get("obs_high")
+    if (low is None) != (high is None):
+        place.fail_here("obs_low", "obs_low and obs_high come together")
+    if low is not None:
+        for key, v in (("obs_low", low), ("obs_high", high)):
+            if len(v) != values["obs_dim"]:
+                place.fail_here(key, f"must list {values['obs_dim']} numbers (obs_dim)")
+        bad = [i for i, (a, b) in enumerate(zip(low, high)) if not (math.isfinite(a) and math.isfinite(b) and b > a)]
+        if bad:
+            place.fail_here("obs_high", f"must be finite and above obs_low, not at index {bad[0]}")
     return Task(**values)
 
 
 def load_tasks(path: Path = CONFIG_DIR / "tasks.toml") -> dict[str, Task]:
     data = read_file(path)
-    return {name: _task(Place(path, name), name, table) for name, table in data.items()}
+    bases = [n for n, t in data.items() if not (isinstance(t, dict) and "variant_of" in t)]
+    tables = {}
+    for name, table in data.items():
+        base = table.get("variant_of") if isinstance(table, dict) else None
+        if base is not None and base not in bases:
+            Place(path, name).fail_here("variant_of", f"{base!r} is not allowed; allowed: {', '.join(bases)} "
+                                        "(a task that is not itself a variant)")
+        tables[name] = {**data[base], **table} if base is not None else table  # a variant: the base's fields, changed
+    return {name: _task(Place(path, name), name, table) for name, table in tables.items()}
 
 
 # ---------------------------------------------------------------------------------------------- methods
@@ -220,11 +247,33 @@ class Setting:
     noise: tuple[float, ...] = field(default=(), metadata=rule(key="noise.phi"))  # Phi values: trained without
     # noise, evaluated with o = s + zeta
     noise_rollouts: int = field(default=500, metadata=rule(key="noise.rollouts", minimum=1))
+    # The demonstrations (the paper is silent on the expert; sensitivity varies these). None: the task's.
+    expert: str | None = None  # suites.experts kind: "ppo", "ppo250", "controller", ...
+    expert_epsilon: float = field(default=0.0, metadata=rule(minimum=0.0))  # the demonstrator acts at random
+    # with this probability (the random action is what is recorded)
+    demo_pairs: int | None = field(default=None, metadata=rule(minimum=1))
+    demos: str = field(default="shared", metadata=rule(choices=DEMO_MODES))  # per_seed: each seed draws its own
+    # demonstrations, so its own NIW thresholds and knowledge module (one seed per block)
+    switch_threshold: float | None = field(default=None, metadata=rule(minimum=0.0))  # Lambda of every switch method
+    knowledge_thresholds: str | None = field(default=None, metadata=rule(choices=THRESHOLD_SOURCES))  # of every
+    # knowledge-using method: "niw" or the paper's tables
+    obs_norm: str = field(default="none", metadata=rule(choices=OBS_NORMS))
+    claims_as: str = ""  # the paper's setting whose claims this one tests (a task variant's)
+    factors: dict = field(default_factory=dict, metadata=rule(read=False))  # the `cross` values that made it
     suite: str = field(default="", metadata=rule(read=False))  # the suite file that defined it (`all` differs)
 
     def noise_setting(self, phi: float) -> str:
         """The setting name of the evaluation rows at one noise level."""
         return noise_setting_name(self.name, phi)
+
+    def method_here(self, method: "Method") -> "Method":
+        """The method as this setting runs it: its Lambda and threshold source, where the setting sets them."""
+        changes = {}
+        if self.switch_threshold is not None and method.guide == "switch":
+            changes["threshold"] = self.switch_threshold
+        if self.knowledge_thresholds is not None and method.needs_knowledge:
+            changes["thresholds"] = self.knowledge_thresholds
+        return dataclasses.replace(method, **changes) if changes else method
 
 
 @dataclass(frozen=True)
@@ -256,7 +305,7 @@ class Suite:
         return out
 
 
-SETTING_EXTRA = ("methods", "physics", "source_physics")  # read by _setting itself
+SETTING_EXTRA = ("methods", "physics", "source_physics", "cross")  # read by _setting itself
 SUITE_EXTRA = ("methods", "settings", "include")
 
 
@@ -306,7 +355,39 @@ def _setting(place: Place, table: Any, suite_methods: tuple | None, tasks: dict,
             place.fail_here(f"noise.phi[{j}]", f"must be a number >= 0, got {phi!r}")
     if values["noise"] and task.env != "cartpole":
         place.fail_here("noise", "the batched noise evaluation supports the cartpole task only")
+    if values["expert"] is not None:
+        from suites.experts import available
+
+        if values["expert"] not in available(task.env):
+            place.fail_here("expert", f"{values['expert']!r} is not allowed; allowed: {', '.join(available(task.env))}")
+    if not values["expert_epsilon"] < 1.0:
+        place.fail_here("expert_epsilon", f"must be in [0, 1), got {values['expert_epsilon']!r}")
+    if values["obs_norm"] == "ranges" and task.obs_low is None:
+        place.fail_here("obs_norm", f"task {task.name!r} gives no obs_low/obs_high in tasks.toml")
     return Setting(**values)
+
+
+def _crossed(place: Place, table: Any) -> list[tuple[Place, dict, dict]]:
+    """A setting table with a ``cross`` sub-table -> one table per combination of the listed values
+    (named ``<name>-<short><value>...``, in the order given), each with its ``factors``."""
+    if not isinstance(table, dict) or "cross" not in table:
+        return [(place, table, {})]
+    cross = table_of(place.at("cross"), table["cross"], tuple(CROSS_FIELDS))
+    if not cross:
+        place.fail_here("cross", "must list at least one field")
+    for key, vals in cross.items():
+        if not isinstance(vals, list) or not vals:
+            place.at("cross").fail_here(key, "must be a non-empty list of values")
+        if key in table:
+            place.at("cross").fail_here(key, "is also set in the setting itself; set it in one place")
+    out = []
+    for combo in itertools.product(*cross.values()):
+        factors = dict(zip(cross, combo))
+        suffix = "".join(f"-{CROSS_FIELDS[k]}{v}" for k, v in factors.items())
+        body = {k: v for k, v in table.items() if k != "cross"}
+        body.update(factors, name=f"{table.get('name', '')}{suffix}")
+        out.append((place, body, factors))
+    return out
 
 
 def load_suite(name: str, path: Path | None = None) -> Suite:
@@ -341,8 +422,8 @@ def load_suite(name: str, path: Path | None = None) -> Suite:
         raw = check_value(place, "settings", data["settings"], list)
         if not raw:
             place.fail_here("settings", "at least one setting is needed")
-        settings = [_setting(place.at(f"settings[{i}]"), t, suite_methods, tasks, methods, path.stem)
-                    for i, t in enumerate(raw)]
+        settings = [dataclasses.replace(_setting(spot, t, suite_methods, tasks, methods, path.stem), factors=factors)
+                    for i, entry in enumerate(raw) for spot, t, factors in _crossed(place.at(f"settings[{i}]"), entry)]
     names = [s.name for s in settings] + [s.noise_setting(p) for s in settings for p in s.noise]
     if len(set(names)) != len(names):
         place.fail_here("settings", f"setting names must be unique, got {names}")

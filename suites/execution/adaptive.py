@@ -19,6 +19,7 @@ from pathlib import Path
 
 from suites.analysis.claims import sequential_claims, undecided
 from suites.analysis.claims.spending import SPENDING, looks
+from suites.analysis.claims.variants import with_variants
 from suites.analysis.per_seed import per_seed_table
 from suites.definition.claims import Claim, load_claims
 from suites.definition.registry import Suite, load_tasks, noise_setting_name
@@ -57,7 +58,8 @@ def claim_pairs(claim: Claim, suite: Suite) -> set[tuple[str, str]] | None:
 
 
 def covered_claims(suite: Suite, claims: list[Claim] | None = None) -> list[Claim]:
-    claims = load_claims() if claims is None else claims
+    """The claims (with their copies on the suite's stand-in settings, ``claims_as``) the suite can test."""
+    claims = with_variants(load_claims() if claims is None else claims, settings_table(suite), load_tasks())
     return [c for c in claims if claim_pairs(c, suite) is not None]
 
 

@@ -26,28 +26,56 @@ from suites.store import demos as demo_files
 from suites.store.knowledge import load_knowledge, save_knowledge
 
 DEMO_SEED = 0  # one demonstration set per setting, shared by all seeds (as in the paper)
+PER_SEED_DEMO_OFFSET = 2_000_000  # demos = "per_seed": seed s's demonstrations start at 2_000_000 + s, apart
+# from every training and evaluation seed (suites.execution.trial)
+
+
+def demo_seed(seed: int) -> int:
+    """The environment seed of trial seed ``seed``'s own demonstrations (``demos = "per_seed"``)."""
+    return PER_SEED_DEMO_OFFSET + seed
 
 
 def key_of(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
-def demo_expectation(task: Task, physics: dict, expert: str, n_pairs: int) -> dict:
-    return {"task": task.name, "physics": physics, "expert": expert, "n_pairs": n_pairs}
+def demo_expectation(task: Task, physics: dict, expert: str, n_pairs: int, epsilon: float = 0.0) -> dict:
+    expect = {"task": task.name, "physics": physics, "expert": expert, "n_pairs": n_pairs}
+    if epsilon:  # absent when 0, so the paper's demonstrations keep their key
+        expect["expert_epsilon"] = epsilon
+    return expect
 
 
-def build_demos(task: Task, physics: dict, out_dir: Path, n_pairs: int | None = None, log=print) -> Path:
-    n_pairs = n_pairs or task.demo_pairs
-    expect = demo_expectation(task, physics, task.expert, n_pairs)
-    path = out_dir / f"demos-{key_of('demos', expect, DEMO_SEED)}.npz"
+class NoisyExpert:
+    """The expert, but with probability ``epsilon`` a uniformly random action (the one recorded): a
+    weaker demonstrator with the same state distribution early on. Its draws come from ``seed``."""
+
+    def __init__(self, policy, n_actions: int, epsilon: float, seed: int):
+        self.policy, self.n_actions, self.epsilon = policy, n_actions, epsilon
+        self.rng = np.random.default_rng([seed, 7])  # 7: this stream only, apart from the env's seed
+
+    def __call__(self, obs: np.ndarray) -> int:
+        explore, action = self.rng.random(), int(self.rng.integers(self.n_actions))
+        return action if explore < self.epsilon else int(self.policy(obs))
+
+
+def build_demos(task: Task, physics: dict, out_dir: Path, n_pairs: int | None = None, expert: str | None = None,
+                epsilon: float = 0.0, seed: int = DEMO_SEED, log=print) -> Path:
+    """``n_pairs`` (default: the task's) state-action pairs of ``expert`` (default: the task's), acting at
+    random with probability ``epsilon``, from ``env.reset(seed)`` in ``physics``."""
+    n_pairs, expert = n_pairs or task.demo_pairs, expert or task.expert
+    expect = demo_expectation(task, physics, expert, n_pairs, epsilon)
+    path = out_dir / f"demos-{key_of('demos', expect, seed)}.npz"
     if path.exists():
         demo_files.load(path, expect=expect)  # a damaged cached file is an error, not a silent reuse
         return path
-    policy, expert_meta = load_expert(task.name, task.expert)
-    demos = collect(policy, make_env(task, physics), n_pairs, DEMO_SEED, {**expect, "expert_info": expert_meta})
+    policy, expert_meta = load_expert(task.env, expert)
+    if epsilon:
+        policy = NoisyExpert(policy, task.n_actions, epsilon, seed)
+    demos = collect(policy, make_env(task, physics), n_pairs, seed, {**expect, "expert_info": expert_meta})
     demo_files.save(demos, path)
-    log(f"demonstrations: {n_pairs} pairs from the {task.expert} expert in {physics} "
-        f"(expert return {demos.meta['expert_return_mean']}) -> {path.name}")
+    log(f"demonstrations: {n_pairs} pairs from the {expert} expert" + (f" (epsilon {epsilon})" if epsilon else "")
+        + f" in {physics}, seed {seed} (expert return {demos.meta['expert_return_mean']}) -> {path.name}")
     return path
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from suites.definition.registry import Method, Setting, Suite, load_hyperparams, load_methods, load_tasks
 from suites.execution import raysession
-from suites.execution.artifacts import build_demos, build_knowledge
+from suites.execution.artifacts import DEMO_SEED, build_demos, build_knowledge, demo_seed
 from suites.execution.cost import estimate_seconds
 from suites.execution.manifest import Manifest
 from suites.execution.trial import block_id, make_spec, run_trial
@@ -112,6 +112,9 @@ def blocks(trials, cpus: int, seeds_per_trial: int | None = None) -> list[list[P
     size = seeds_per_trial or block_size(len(groups), n_seeds, cpus)
     out = []
     for group in groups.values():
+        if own_artifacts(group[0]):  # each seed has its own knowledge module, and a block shares one guide
+            out += [[t] for t in group]
+            continue
         n_blocks = math.ceil(len(group) / size)
         bounds = [round(k * len(group) / n_blocks) for k in range(n_blocks + 1)]
         out += [group[a:b] for a, b in zip(bounds, bounds[1:])]
@@ -132,7 +135,7 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
             setting = dataclasses.replace(setting, noise_rollouts=min(setting.noise_rollouts,
                                                                       suite.smoke_noise_rollouts))
         for name in setting.methods:
-            method = methods[name]
+            method = setting.method_here(methods[name])
             params = {**load_hyperparams(method.learner).get(setting.task, {}), **method.params}
             if smoke and method.learner in ("ppo", "ppo_finetune"):
                 params.update(suite.smoke_params)
@@ -164,25 +167,36 @@ def new_run_dir(suite: str, out: Path | None) -> Path:
     return run_dir.resolve()
 
 
-def prepare_artifacts(the_plan: Plan, run_dir: Path, log=print) -> dict[tuple[str, str], tuple]:
-    """Build the demonstrations and knowledge modules the trials need.
+def own_artifacts(t: PlannedTrial) -> bool:
+    """Whether the trial's seed draws its own demonstrations (``demos = "per_seed"``)."""
+    return t.setting.demos == "per_seed" and t.method.needs_demos
 
-    Returns {(setting, method): (demos path or None, knowledge path or None)}; demonstrations come
+
+def artifact_key(t: PlannedTrial) -> tuple:
+    return (t.setting.name, t.method.name, t.seed if own_artifacts(t) else None)
+
+
+def prepare_artifacts(the_plan: Plan, run_dir: Path, trials=None, log=print) -> dict[tuple, tuple]:
+    """Build the demonstrations and knowledge modules the trials need (default: the plan's).
+
+    Returns {:func:`artifact_key`: (demos path or None, knowledge path or None)}; demonstrations come
     from the setting's source MDP, so a generalization setting's knowledge is never refitted in
     the target MDP.
     """
     tasks = load_tasks()
     art_dir = run_dir / "artifacts"
     art_dir.mkdir(parents=True, exist_ok=True)
-    paths: dict[tuple[str, str], tuple] = {}
-    for t in the_plan.trials:
-        key = (t.setting.name, t.method.name)
+    paths: dict[tuple, tuple] = {}
+    for t in the_plan.trials if trials is None else trials:
+        key = artifact_key(t)
         if key in paths:
             continue
         demos = knowledge = None
         if t.method.needs_demos:
             task = tasks[t.setting.task]
-            demos = build_demos(task, t.setting.source_physics, art_dir, log=log)
+            demos = build_demos(task, t.setting.source_physics, art_dir, n_pairs=t.setting.demo_pairs,
+                                expert=t.setting.expert, epsilon=t.setting.expert_epsilon,
+                                seed=demo_seed(t.seed) if own_artifacts(t) else DEMO_SEED, log=log)
             if t.method.needs_knowledge:
                 knowledge = build_knowledge(task, t.method, demos, art_dir, log=log)
         paths[key] = (demos, knowledge)
@@ -302,12 +316,12 @@ def trial_specs(the_plan: Plan, todo: list[list[PlannedTrial]], run_dir: Path, c
                 log=print) -> list[dict]:
     """The shared artifacts, then one spec per block of seeds, the most expensive first (so the
     longest block does not start last)."""
-    artifacts = prepare_artifacts(the_plan, run_dir, log=log)
+    artifacts = prepare_artifacts(the_plan, run_dir, [t for group in todo for t in group], log=log)
     specs = []
     for group in todo:
         t = group[0]
         spec = make_spec(run_dir, the_plan.suite.name, t.setting, t.method, [g.seed for g in group], t.episodes,
-                         t.params, *artifacts[(t.setting.name, t.method.name)],
+                         t.params, *artifacts[artifact_key(t)],
                          noise_rollouts=t.setting.noise_rollouts, cache_dir=cache, calibrate=calibrate)
         spec["estimate_s"] = estimate_seconds(group)
         specs.append(spec)

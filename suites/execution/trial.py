@@ -37,7 +37,7 @@ from suites.definition.protocol import EVAL_EPISODES, FINAL_EPISODES
 from suites.definition.registry import Method, Setting, config_class, load_tasks, noise_setting_name
 from suites.envs.vector import make_vector_env
 from suites.envs.wrappers import sparsify
-from suites.execution.artifacts import key_of
+from suites.execution.artifacts import NoisyExpert, key_of
 from suites.execution.evaluation import greedy_episodes, make_vector_cartpole, noisy_returns
 from suites.experts import load_expert
 from suites.store import demos as demo_files
@@ -88,7 +88,8 @@ def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seeds
         "setting": {"name": setting.name, "task": setting.task, "physics": setting.physics,
                     "source_physics": setting.source_physics, "sparse_T": setting.sparse_T,
                     "sparse_flush": setting.sparse_flush, "noise": list(setting.noise),
-                    "noise_rollouts": noise_rollouts or setting.noise_rollouts},
+                    "noise_rollouts": noise_rollouts or setting.noise_rollouts,
+                    "expert": setting.expert, "expert_epsilon": setting.expert_epsilon, "obs_norm": setting.obs_norm},
         "method": {"name": method.name, "learner": method.learner, "guide": method.guide,
                    "threshold": method.threshold, "eval_episodes": method.eval_episodes,
                    "pretrain_episodes": method.pretrain_episodes},
@@ -108,6 +109,15 @@ def _guide(spec: dict, knowledge):
     if guide == "concat":
         return ConcatPolicy(knowledge)
     return None
+
+
+def obs_scale(spec: dict, task):
+    """The networks' input scaling of the setting's ``obs_norm`` (None: raw observations)."""
+    if spec["setting"].get("obs_norm", "none") == "none":
+        return None
+    from baselines.obs_scale import ObsScale
+
+    return ObsScale(task.obs_low, task.obs_high)
 
 
 def training_env(spec: dict, task, rows: int | None = None):
@@ -156,15 +166,18 @@ def pretrained_states(spec: dict, task) -> list[dict]:
     method, setting, seeds = spec["method"], spec["setting"], spec["seeds"]
     paths = {}
     for seed in seeds:
-        key = key_of("pretrain", task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"],
-                     seed, _code_hash())
+        inputs = (task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"], seed, _code_hash())
+        if setting.get("obs_norm", "none") != "none":  # absent when raw, so earlier caches stay valid
+            inputs += (setting["obs_norm"],)
+        key = key_of("pretrain", *inputs)
         paths[seed] = Path(spec["cache_dir"]) / "pretrained" / f"ppo-{key}.npz"
     with ExitStack() as stack:
         for seed in seeds:
             stack.enter_context(_locked(paths[seed].with_suffix(".lock")))
         missing = [seed for seed in seeds if not paths[seed].exists()]
         if missing:
-            agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), missing)
+            agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), missing,
+                        obs_scale=obs_scale(spec, task))
             source = make_vector_env(task, len(missing), setting["source_physics"])
             for _ in agent.learn(source, method["pretrain_episodes"]):
                 pass
@@ -197,8 +210,10 @@ def learner_records(spec: dict, task, knowledge):
     method, seeds = spec["method"], spec["seeds"]
     env = training_env(spec, task)
     learner = method["learner"]
+    scale = obs_scale(spec, task)
     if learner in ("ppo", "ppo_finetune"):
-        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds, _guide(spec, knowledge))
+        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds, _guide(spec, knowledge),
+                    obs_scale=scale)
         if learner == "ppo_finetune":
             agent.load_state_dict(pretrained_states(spec, task))
         return "train", spec["episodes"], agent.learn(env, spec["episodes"]), agent.policy
@@ -209,7 +224,8 @@ def learner_records(spec: dict, task, knowledge):
         if spec["setting"]["sparse_T"]:  # replayed demonstrations carry the reward the agent would see
             demos.rewards = sparsify(demos.rewards, demos.terminated | demos.truncated, spec["setting"]["sparse_T"],
                                      spec["setting"]["sparse_flush"]).astype(np.float32)
-        agent = DQfD(task.obs_dim, task.n_actions, config_class("dqfd")(**spec["params"]), seeds, demos)
+        agent = DQfD(task.obs_dim, task.n_actions, config_class("dqfd")(**spec["params"]), seeds, demos,
+                     obs_scale=scale)
         return "train", spec["episodes"], agent.learn(env, spec["episodes"]), agent.policy
     eval_seeds = [EVAL_SEED_OFFSET + seed for seed in seeds]
     episodes = method["eval_episodes"]
@@ -217,11 +233,14 @@ def learner_records(spec: dict, task, knowledge):
         from baselines.bc import train_bc
 
         demos = demo_files.load(spec["demos_path"])
-        policies = [train_bc(demos, task.n_actions, config_class("bc")(**spec["params"]), seed) for seed in seeds]
+        policies = [train_bc(demos, task.n_actions, config_class("bc")(**spec["params"]), seed, obs_scale=scale)
+                    for seed in seeds]
         return "eval", episodes, evaluate(_Rows(policies), env, episodes, eval_seeds), policies.__getitem__
-    if learner == "expert":
-        policy, _ = load_expert(task.name, task.expert)
-        return "eval", episodes, evaluate(_Rows([policy] * len(seeds)), env, episodes, eval_seeds), None
+    if learner == "expert":  # the demonstrator itself, its random actions included
+        policy, _ = load_expert(task.env, spec["setting"].get("expert") or task.expert)
+        epsilon = spec["setting"].get("expert_epsilon", 0.0)
+        policies = [NoisyExpert(policy, task.n_actions, epsilon, s) if epsilon else policy for s in eval_seeds]
+        return "eval", episodes, evaluate(_Rows(policies), env, episodes, eval_seeds), None
     if learner == "knowledge":
         return "eval", episodes, evaluate(lambda obs: knowledge_actions(knowledge, obs), env, episodes, eval_seeds,
                                           knowledge_share=1.0), None

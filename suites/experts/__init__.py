@@ -5,6 +5,9 @@
   shipped as a small weights file beside this module, acting greedily. The authors used a trained
   PPO agent; it is the default because the controller's demonstrations give a knowledge module that
   is never confident enough (max p < 0.8) for RLBNK-switch to act.
+- ``ppo100``, ``ppo250``: weaker checkpoints of the suite's PPO (greedy mean return about 100 and 250,
+  ``python -m suites expert train cartpole --target 100 --name ppo100``), for the study of how the
+  demonstrator's quality changes RLBNK's results.
 """
 
 from __future__ import annotations
