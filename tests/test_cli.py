@@ -243,14 +243,14 @@ def test_smoke_run_of_every_suite(tmp_path):
     assert again.returncode == 0, again.stderr
 
 
-BEYOND_THE_PAPER = ("sensitivity", "cartpole_v0", "obs_norm")
+BEYOND_THE_PAPER = ("sensitivity", "cartpole_v0", "obs_norm")  # sensitivity: tests/test_sensitivity_run.py
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", BEYOND_THE_PAPER)
+@pytest.mark.parametrize("name", BEYOND_THE_PAPER[1:])
 def test_smoke_run_of_the_studies_beyond_the_paper(tmp_path, name):
-    """Every setting and method of the sensitivity, CartPole-v0 and observation-scaling suites runs, and
-    the report shows what each is for (the heatmaps, the rescaled claims, the FlappyBird claims)."""
+    """Every setting and method of the CartPole-v0 and observation-scaling suites runs, and the report
+    tests the paper's claims on them (rescaled to 200 steps; on normalised FlappyBird inputs)."""
     from suites.definition.registry import load_suite
 
     out = cli("run", name, "--smoke", "--num-cpus", "2", "--out", str(tmp_path / name))
@@ -260,9 +260,8 @@ def test_smoke_run_of_the_studies_beyond_the_paper(tmp_path, name):
         assert set(records[records["setting"] == setting.name]["method"]) == set(setting.methods), setting.name
     report = (tmp_path / name / "report" / "report.md").read_text()
     claims = pd.read_csv(tmp_path / name / "report" / "claims.csv")
-    if name == "sensitivity":
-        assert "![heatmaps](fig_sensitivity_heatmaps.png)" in report and "### Where the Figure 7" in report
-    elif name == "cartpole_v0":
+    assert "## Claims" in report
+    if name == "cartpole_v0":
         assert claims["id"].str.startswith("fig7@cartpole_v0-").any() and claims["id"].str.startswith("fig8@cartpole_v0-").any()
     else:
         assert claims["id"].str.startswith("fig7@flappybird_obsnorm-").any()

@@ -122,3 +122,12 @@ def test_observation_ranges_are_checked(tmp_path):
     path.write_text(text.replace("obs_high = [2.4, 3.0, 0.2095, 3.5]", "obs_high = [2.4, -3.0, 0.2095, 3.5]"))
     with pytest.raises(DefinitionError, match="field 'cartpole.obs_high': must be finite and above obs_low, not at index 1"):
         load_tasks(path)
+
+
+def test_the_cost_estimate_counts_fitting_bc_on_the_demonstrations(tmp_path):
+    from suites.execution.cost import estimate_seconds
+
+    small = [t for t in plan(suite(tmp_path, "demo_pairs = 150", '["bc"]')).trials]
+    large = [t for t in plan(suite(tmp_path, "demo_pairs = 10000", '["bc"]')).trials]
+    # 3 seeds x (10000 - 150) pairs x 1 ms (suites/config/costs.toml [fit])
+    assert abs(estimate_seconds(large) - estimate_seconds(small) - 3 * 9850 * 0.001) < 1e-6

@@ -68,4 +68,4 @@ def test_section_draws_the_figures_and_names_where_the_claims_hold(tmp_path):
     assert jump["ppo, 2000 pairs"] == "reproduced"
     assert jump["ppo, 2000 pairs, Lambda 0.95"] == "not reproduced"
     assert jump["ppo100, 150 pairs"] != "reproduced"
-    assert "`fig7-cartpole-switch-jumpstart`" in text and "holds in" in text
+    assert "- `fig7-cartpole-switch-jumpstart`, " in text and "holds in " in text

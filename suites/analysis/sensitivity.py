@@ -223,7 +223,8 @@ def claim_regions(table: pd.DataFrame, claims: list, methods: dict, defaults: di
 
 
 def findings(regions: list[dict]) -> str:
-    """One sentence per claim: the cells where it holds, where it fails, how many are undecided."""
+    """One line per claim: where it holds, where it fails, where it is undecided; the longest of the
+    three is left unnamed, so each line stays short."""
     frame = pd.DataFrame(regions)
     if frame.empty or (frame["verdict"] == "not run").all():
         return "No CartPole claim of Figure 7 could be tested in these cells (each arm needs two seeds or more)."
@@ -232,14 +233,13 @@ def findings(regions: list[dict]) -> str:
         group = group[group["verdict"] != "not run"]
         if group.empty:
             continue
-        held = group[group["verdict"] == "reproduced"]["cell"].tolist()
-        failed = group[group["verdict"] == "not reproduced"]["cell"].tolist()
-        open_ = int((group["verdict"] == "inconclusive").sum())
-        text = f"- `{claim}` (tested in {len(group)} cells): "
-        text += (f"holds in {len(held)}: {'; '.join(held)}" if held else "holds in none")
-        text += (f". Fails in {len(failed)}: {'; '.join(failed)}" if failed else ". Fails in none")
-        text += f". Undecided in {open_}." if open_ else "."
-        lines.append(text)
+        parts = {v: group[group["verdict"] == v]["cell"].tolist()
+                 for v in ("reproduced", "not reproduced", "inconclusive")}
+        longest = max(parts, key=lambda v: len(parts[v]))
+        words = {"reproduced": "holds", "not reproduced": "fails", "inconclusive": "undecided"}
+        said = [f"{words[v]} in {len(cells_)}" + ("" if v == longest or not cells_ else f" ({'; '.join(cells_)})")
+                for v, cells_ in parts.items()]
+        lines.append(f"- `{claim}`, {len(group)} cells: " + ", ".join(said) + ".")
     return "\n".join(lines)
 
 

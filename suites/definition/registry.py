@@ -258,7 +258,7 @@ class Setting:
     knowledge_thresholds: str | None = field(default=None, metadata=rule(choices=THRESHOLD_SOURCES))  # of every
     # knowledge-using method: "niw" or the paper's tables
     obs_norm: str = field(default="none", metadata=rule(choices=OBS_NORMS))
-    claims_as: str = ""  # the paper's setting whose claims this one tests (a task variant's)
+    claims_as: str = ""  # the paper's setting whose claims this one tests (CartPole-v0, normalised inputs)
     factors: dict = field(default_factory=dict, metadata=rule(read=False))  # the `cross` values that made it
     suite: str = field(default="", metadata=rule(read=False))  # the suite file that defined it (`all` differs)
 

@@ -3,7 +3,7 @@
 seconds = sum over the block's seeds of (episodes x mean episode length) / rate(learner, seeds per
 block), plus a learner's greedy checkpoints (EVAL_EPISODES episodes of the same mean length each, at
 the fixed policies' rate for EVAL_EPISODES rows), PPO-finetune's pre-training and the noise
-rollouts. Both numbers are measurements kept
+rollouts, and BC's fit on the demonstrations. The numbers are measurements kept
 in ``suites/config/costs.toml``: rates (env steps/s on one core for a block of S seeds) from
 ``pytest benchmarks``, episode lengths per (task, method) from the last full run. A method or task
 the file does not know gets half the step limit and the PPO rate.
@@ -55,6 +55,9 @@ def estimate_seconds(group) -> float:
     seconds = n * episodes * length / rate(kind, n)
     if t.method.trains:  # each seed's checkpoints run on their own EVAL_EPISODES-row environment
         seconds += n * len(checkpoints(episodes)) * EVAL_EPISODES * length / rate("eval", EVAL_EPISODES)
+    fit = _table().get("fit", {}).get(t.method.learner)
+    if fit and t.method.needs_demos:  # BC trains on the demonstrations before its evaluation episodes
+        seconds += n * fit * (t.setting.demo_pairs or load_tasks()[t.setting.task].demo_pairs)
     if t.method.pretrain_episodes:
         seconds += n * t.method.pretrain_episodes * episode_length(t.setting.task, "ppo") / rate("ppo", n)
     if t.setting.noise:
