@@ -243,14 +243,15 @@ def test_smoke_run_of_every_suite(tmp_path):
     assert again.returncode == 0, again.stderr
 
 
-BEYOND_THE_PAPER = ("sensitivity", "cartpole_v0", "obs_norm")  # sensitivity: tests/test_sensitivity_run.py
+# run elsewhere: sensitivity in tests/test_sensitivity_run.py, obs_norm's scaling in tests/test_obs_scale.py
+BEYOND_THE_PAPER = ("sensitivity", "cartpole_v0", "obs_norm")
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", BEYOND_THE_PAPER[1:])
+@pytest.mark.parametrize("name", ["cartpole_v0"])
 def test_smoke_run_of_the_studies_beyond_the_paper(tmp_path, name):
-    """Every setting and method of the CartPole-v0 and observation-scaling suites runs, and the report
-    tests the paper's claims on them (rescaled to 200 steps; on normalised FlappyBird inputs)."""
+    """Every setting and method of the CartPole-v0 suite runs, and the report tests the paper's claims
+    on it, rescaled to 200 steps."""
     from suites.definition.registry import load_suite
 
     out = cli("run", name, "--smoke", "--num-cpus", "2", "--out", str(tmp_path / name))

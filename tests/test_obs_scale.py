@@ -324,3 +324,26 @@ def test_bc_with_obs_scale_is_bc_on_prescaled_demonstrations(short_demos):
     none = train_bc(short_demos, 2, cfg, seed=4, obs_scale=None)
     assert all(np.array_equal(x, y) for x, y in zip(none.net.weights, plain.net.weights))
     assert np.array_equal(none.act_batch(obs), plain.act_batch(obs))
+
+
+def test_the_shipped_observation_ranges_cover_what_the_experts_see():
+    """obs_norm = "ranges" on every task: the experts' own episodes (plus random actions) land in
+    [-1.5, 1.5] after scaling, so the ranges in tasks.toml are the observations' scale, not a guess."""
+    from suites.definition.registry import load_tasks
+    from suites.envs import make_env
+    from suites.experts import load_expert
+
+    for task in (t for t in load_tasks().values() if not t.variant_of):
+        scale, (policy, _) = ObsScale(task.obs_low, task.obs_high), load_expert(task.env, task.expert)
+        env, rng, seen = make_env(task), np.random.default_rng(0), []
+        for episode in range(3):
+            obs, _ = env.reset(seed=episode)
+            for _ in range(300):
+                action = policy(obs) if rng.random() > 0.3 else int(rng.integers(task.n_actions))
+                obs, _, terminated, truncated, _ = env.step(int(action))
+                seen.append(obs)
+                if terminated or truncated:
+                    break
+        scaled = scale(np.array(seen))
+        assert np.abs(scaled).max() <= 1.5, (task.name, np.abs(scaled).max(axis=0))
+        assert np.abs(scaled).max(axis=0).min() > 0.1, task.name  # no coordinate squeezed to nothing

@@ -13,6 +13,7 @@ import pytest
 
 from suites.analysis.report import make_report
 from suites.definition.registry import load_suite
+from suites.execution.artifacts import demo_seed
 from suites.execution.runner import execute, plan
 from suites.store import demos as demo_files
 
@@ -74,9 +75,10 @@ def test_a_crossed_suite_runs_and_reports(tmp_path):
     assert knowledge[own + "0"] != knowledge[own + "1"]  # each seed its own demonstrations and module
     shared = "sens-expertppo100-pairs500__rlbnk_switch__seed"
     assert knowledge[shared + "0"] == knowledge[shared + "1"]
-    demos = {demo_files.load(p).meta["expert"]: demo_files.load(p).meta for p in (run_dir / "artifacts").glob("demos-*.npz")}
-    assert demos["ppo100"]["expert_info"]["kind"] == "ppo100"
-    assert sorted(m["n_pairs"] for m in demos.values() if m.get("expert_epsilon") == 0.3) == [2000, 2000]
+    demos = [demo_files.load(p).meta for p in (run_dir / "artifacts").glob("demos-*.npz")]
+    assert {m["expert_info"]["kind"] for m in demos if m["expert"] == "ppo100"} == {"ppo100"}
+    noisy = [m for m in demos if m.get("expert_epsilon") == 0.3]  # per seed: one set each, from its own seed
+    assert sorted(m["seed"] for m in noisy) == [demo_seed(0), demo_seed(1)]
     report = make_report(run_dir, log=lambda *_: None).read_text()
     assert "## Sensitivity" in report and "### Where the Figure 7 (CartPole) claims hold" in report
     for png in ("fig_sensitivity_heatmaps.png", "fig_sensitivity_lambda.png"):

@@ -178,7 +178,8 @@ def test_a_failing_trial_is_retried_marked_failed_and_the_others_finish(tmp_path
 
 AUTHORS = {"store_knowledge_steps": True, "timeout": "terminal"}  # rlbnk_switch_authors' options
 BLOCK_CASES = [("normal", "cartpole", m, None) for m in ("ppo", "rlbnk_switch", "rlbnk_switch_table2", "rlbnk_concat",
-                                                         "dqfd", "bc", "expert", "knowledge")]
+                                                         "dqfd", "expert", "knowledge")]
+BLOCK_CASES += [("normal", "cartpole", "bc", {"max_epochs": 25})]  # nine BC fits: short ones suffice here
 BLOCK_CASES += [("normal", "cartpole", "rlbnk_switch", AUTHORS), ("normal", "catcher", "rlbnk_switch", None),
                 ("sparse_reward", "sparse_T25", "dqfd", None), ("generalization", "pole_length", "ppo_finetune", None),
                 ("noise", "noise", "rlbnk_switch", None)]
