@@ -140,12 +140,11 @@ def knowledge_section(run_dir: Path, manifest: dict, setting: str, methods: dict
     return lines
 
 
-def claim_results(records: pd.DataFrame, manifest: dict, claims: list, tasks: dict) -> list:
-    """Every registered claim on the run: one look at each claim's alpha, or for an adaptive run the
-    replay of its looks with alpha spending (the runner decided its rounds with the same function)."""
-    solved = {name: t.solved_return for name, t in tasks.items()}
+def claim_results(table: pd.DataFrame, manifest: dict, claims: list, tasks: dict) -> list:
+    """Every registered claim (and its copies on stand-in settings) on the run's per-seed ``table``:
+    one look at each claim's alpha, or for an adaptive run the replay of its looks with alpha
+    spending (the runner decided its rounds with the same function)."""
     claims = with_variants(claims, manifest["suite"]["settings"], tasks)
-    table = per_seed_table(records, manifest["suite"]["settings"], solved)
     adaptive = manifest.get("adaptive")
     if adaptive:
         return sequential_claims(table, claims, adaptive["looks"], adaptive["spending"])[0]
@@ -302,13 +301,13 @@ def make_report(run_dir: Path, log=print) -> Path:
     headline = headline_markdown(table, manifest, manifest_sha256(run_dir), methods)
     if headline:
         (out / "headline.md").write_text(headline)
-    results = claim_results(records, manifest, claims, tasks)
+    solved = {name: t.solved_return for name, t in tasks.items()}
+    seed_table = per_seed_table(records, suite["settings"], solved)  # what the claims and cells are tested on
+    results = claim_results(seed_table, manifest, claims, tasks)
     results_frame(results).to_csv(out / "claims.csv", index=False, float_format="%.6g")
     claims_text = claims_lines(results, manifest)
     if crossed:
-        solved = {name: t.solved_return for name, t in tasks.items()}
-        lines += sensitivity.section(per_seed_table(records, suite["settings"], solved), suite["settings"], tasks,
-                                     methods, claims, out)
+        lines += sensitivity.section(seed_table, suite["settings"], tasks, methods, claims, out)
     at = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))
     lines[at:at] = claims_text
     text = "\n".join(lines) + "\n"

@@ -245,11 +245,11 @@ def findings(regions: list[dict]) -> str:
 
 def per_seed_demos_table(table: pd.DataFrame, defaults: dict) -> str | None:
     """RLBNK-switch - PPO with one shared demonstration set and with one per seed, at each budget."""
-    shared = {c["demo_pairs"]: c for c in cells(table) if c["demos"] == "shared"
-              and c["demonstrator"] == defaults["demonstrator"] and c["thresholds"] == defaults["thresholds"]
-              and c["switch_threshold"] == defaults["switch_threshold"]}
-    own = {c["demo_pairs"]: c for c in cells(table) if c["demos"] == "per_seed"
-           and c["thresholds"] == defaults["thresholds"] and c["switch_threshold"] == defaults["switch_threshold"]}
+    at_defaults = [c for c in cells(table) if c["thresholds"] == defaults["thresholds"]
+                   and c["switch_threshold"] == defaults["switch_threshold"]]
+    shared = {c["demo_pairs"]: c for c in at_defaults
+              if c["demos"] == "shared" and c["demonstrator"] == defaults["demonstrator"]}
+    own = {c["demo_pairs"]: c for c in at_defaults if c["demos"] == "per_seed"}
     budgets = sorted(set(shared) & set(own))
     if not budgets:
         return None

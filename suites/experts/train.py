@@ -95,19 +95,19 @@ def _train_to_time_limit(seed: int, name: str, max_episodes: int, log) -> dict:
             if check.min() >= target:
                 break
     final = greedy_returns(agent, 100, EVAL_SEED + 1)
-    meta = {
-        "trained_by": "baselines.ppo (paper settings)",
-        "seed": seed,
-        "train_episodes": record.episode,
-        "train_env_steps": record.env_steps,
-        "eval_episodes": 100,
-        "eval_return_mean": float(final.mean()),
-        "eval_return_min": float(final.min()),
-    }
-    path = weights_path("cartpole", name)
-    save_trained(path, agent.policy(0).actor, meta)
+    path, meta = _save(agent, name, seed, record, final, {})
     log(f"saved {path.name}: greedy return {final.mean():.1f} +- {final.std():.1f} over 100 episodes")
     return meta
+
+
+def _save(agent: PPO, name: str, seed: int, record, final: np.ndarray, extra: dict):
+    """Write ``cartpole-<name>.npz``: the actor, and what made it (``extra``: the band's fields)."""
+    meta = {"trained_by": "baselines.ppo (paper settings)", "seed": seed, **extra,
+            "train_episodes": record.episode, "train_env_steps": record.env_steps, "eval_episodes": 100,
+            "eval_return_mean": float(final.mean()), "eval_return_min": float(final.min())}
+    path = weights_path("cartpole", name)
+    save_trained(path, agent.policy(0).actor, meta)
+    return path, meta
 
 
 def _train_to_band(seed: int, target: float, band: float, name: str, max_episodes: int, log) -> dict:
@@ -129,26 +129,10 @@ def _train_to_band(seed: int, target: float, band: float, name: str, max_episode
                 f"[{low:g}, {high:g}]; training on")
             rejected.append([record.episode, float(final.mean())])
             continue
-        meta = {
-            "trained_by": "baselines.ppo (paper settings)",
-            "seed": seed,
-            "target": target,
-            "band": band,
-            "band_low": low,
-            "band_high": high,
-            "eval_every": BAND_EVAL_EVERY,
-            "selection_episodes": 20,
-            "selection_return_mean": float(check.mean()),
-            "rejected": rejected,
-            "train_episodes": record.episode,
-            "train_env_steps": record.env_steps,
-            "eval_episodes": 100,
-            "eval_return_mean": float(final.mean()),
-            "eval_return_min": float(final.min()),
-            "eval_return_std": float(final.std()),
-        }
-        path = weights_path("cartpole", name)
-        save_trained(path, agent.policy(0).actor, meta)
+        path, meta = _save(agent, name, seed, record, final, {
+            "target": target, "band": band, "band_low": low, "band_high": high, "eval_every": BAND_EVAL_EVERY,
+            "selection_episodes": 20, "selection_return_mean": float(check.mean()), "rejected": rejected,
+            "eval_return_std": float(final.std())})
         log(f"saved {path.name} (episode {record.episode}): greedy return {final.mean():.1f} +- "
             f"{final.std():.1f} over 100 episodes (band [{low:g}, {high:g}])")
         return meta
