@@ -17,17 +17,23 @@ from suites.definition.registry import load_suite
 from suites.execution.runner import execute, plan
 
 
-def run_check(update: bool = False, num_cpus: int | None = None, log=print) -> int:
-    """Exit status: 0 the gate passes (or the reference was written), 1 it fails."""
+def run_check(update: bool = False, num_cpus: int | None = None, smoke: bool = True, log=print) -> int:
+    """Exit status: 0 the gate passes (or the reference was written), 1 it fails.
+
+    ``smoke=False`` skips gate 1 where the caller has just run it another way (CI: the test suite's
+    ``test_smoke_run_of_every_suite`` runs the same ``all --smoke``)."""
     with tempfile.TemporaryDirectory(prefix="suites-check-") as tmp:
         tmp = Path(tmp)
-        log("gate 1/2: every suite at its smoke budget")
-        smoke = plan(load_suite("all"), smoke=True)
-        _, failed = execute(smoke, tmp / "smoke", num_cpus=num_cpus, log=lambda line: None)
-        if failed:
-            log(f"FAIL smoke: {len(failed)} trial(s) failed: {', '.join(failed)}")
-            return 1
-        log(f"ok   smoke: {len(smoke.trials)} trials of every suite ran")
+        if smoke:
+            log("gate 1/2: every suite at its smoke budget")
+            smoke_plan = plan(load_suite("all"), smoke=True)
+            _, failed = execute(smoke_plan, tmp / "smoke", num_cpus=num_cpus, log=lambda line: None)
+            if failed:
+                log(f"FAIL smoke: {len(failed)} trial(s) failed: {', '.join(failed)}")
+                return 1
+            log(f"ok   smoke: {len(smoke_plan.trials)} trials of every suite ran")
+        else:
+            log("gate 1/2: skipped (--no-smoke: the caller ran `all --smoke` already)")
         gate = load_suite("gate", GATE_FILE)
         log(f"gate 2/2: {gate.description}")
         run_dir, failed = execute(plan(gate), tmp / "gate", num_cpus=num_cpus, log=lambda line: None, calibrate=True)

@@ -100,6 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="regression gate: smoke of every suite + comparison with results/reference")
     check.add_argument("--update", action="store_true", help="write the reference from this run instead")
     check.add_argument("--num-cpus", type=_positive_int, help="CPUs of the local Ray (default: all)")
+    check.add_argument("--no-smoke", action="store_true",
+                       help="skip gate 1 (`all --smoke`), when the tests have just run it (CI)")
 
     expert = sub.add_parser("expert", help="train a PPO expert of a task (writes suites/experts/<task>-<name>.npz)")
     expert.add_argument("action", choices=["train"])
@@ -282,7 +284,8 @@ def main(argv: list[str] | None = None) -> int:
             from suites.check import run_check
 
             _warn_drift()
-            return run_check(update=args.update, num_cpus=args.num_cpus, log=lambda line: print(line, flush=True))
+            return run_check(update=args.update, num_cpus=args.num_cpus, smoke=not args.no_smoke,
+                             log=lambda line: print(line, flush=True))
         return cmd_expert(args)
     except (*USER_ERRORS, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -54,7 +54,8 @@ def records(setting: str, method: str, seed: int) -> pd.DataFrame:
                  for j in range(10)]
     frame = pd.DataFrame(rows)
     frame = frame.assign(suite="sparse_reward", setting=setting, method=method, seed=seed, env_steps=1, length=1,
-                         agent_return=frame["true_return"], knowledge_share=0.0, wall_time=1.0)
+                         agent_return=frame["true_return"], knowledge_share=0.0, wall_time=1.0,
+                         **runs.setting_columns({"sparse_T": int(setting.split("T")[1])}, "cartpole"))
     return frame[runs.COLUMNS]
 
 

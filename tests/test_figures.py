@@ -221,7 +221,7 @@ def test_noise_bars_are_the_ci_of_the_mean_over_seeds():
     rows = []
     for seed, phi in itertools.product(range(4), setting["noise"]):
         returns = np.clip(rng.normal(450 - 600 * phi + 40 * seed, 150, 50), 0, CAP)
-        rows.append(evaluation("ppo", returns, setting=noise_setting_name("noise", phi), seed=seed))
+        rows.append(evaluation("ppo", returns, setting=noise_setting_name("noise", phi), seed=seed).assign(noise_phi=phi))
     evals = pd.concat(rows)
     fig, ax = plt.subplots()
     entries = draw_noise(ax, evals, setting, styles_for("ppo"))

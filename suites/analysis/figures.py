@@ -170,18 +170,17 @@ def draw_noise(ax, evals: pd.DataFrame, setting: dict, styles: dict) -> dict[str
     std over rollouts. Noise settings hold only the trained policies' rollouts, so every row counts.
     """
     phis = np.asarray(setting["noise"], dtype=float)
-    names = noise_names(setting)
-    sub = evals[evals["setting"].isin(names)]
+    sub = evals[evals["setting"].isin(noise_names(setting))]
     groups = list(sub.groupby("method", sort=False))
     step = 0.15 * (min(np.diff(phis)) if len(phis) > 1 else 0.1) / max(len(groups), 1)
     entries: dict[str, Entry] = {}
     for i, (method, g) in enumerate(groups):
-        per_seed = g.groupby(["setting", "seed"])["true_return"].mean()
-        mean = np.full(len(names), np.nan)
-        bounds = np.full((2, len(names)), np.nan)
-        for j, name in enumerate(names):
-            if name in per_seed.index.get_level_values(0):
-                values = per_seed.loc[name].to_numpy()
+        per_seed = g.groupby(["noise_phi", "seed"])["true_return"].mean()  # the records' Phi column
+        mean = np.full(len(phis), np.nan)
+        bounds = np.full((2, len(phis)), np.nan)
+        for j, phi in enumerate(phis):
+            if phi in per_seed.index.get_level_values(0):
+                values = per_seed.loc[phi].to_numpy()
                 mean[j] = values.mean()
                 bounds[:, j] = stats.bootstrap_ci(values, n_boot=N_BOOT, confidence=CONFIDENCE, seed=BOOT_SEED)
         style = styles[method]

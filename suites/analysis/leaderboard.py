@@ -23,7 +23,7 @@ from suites.analysis.tables import markdown_table
 from suites.definition.protocol import FINAL_EPISODES
 from suites.definition.registry import TRAINING_LEARNERS, load_methods, load_tasks, noise_names
 from suites.store.phases import checkpoint_rows, fixed_policy_rows, noise_rows, training_rows
-from suites.store.runs import RunDirError, read_manifest, read_records
+from suites.store.runs import SETTING_COLUMNS, RunDirError, read_manifest, read_records
 
 N_BOOT = 2000
 SEED = 0
@@ -53,6 +53,7 @@ def collect(run_dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
                     info = methods.get(method)
                     uses_demos = info is not None and (info.needs_demos)
                     costs[(shown, method)] = {
+                        **conditions(g),
                         "env_steps": int(g.groupby("seed")["env_steps"].max().sum()),
                         "wall_time_s": float(g.groupby("seed")["wall_time"].max().sum()),
                         "machine": f"{machine.get('processor', '?')} x{machine.get('cpus', '?')}",
@@ -67,6 +68,25 @@ def collect(run_dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
         raise RunDirError(f"{r['run']}: setting {r['setting']}, method {r['method']}, seed {r['seed']} "
                           "is also in another run folder")
     return per_seed, costs
+
+
+def conditions(rows: pd.DataFrame) -> dict[str, float]:
+    """The setting columns of a setting's rows (one MDP and one protocol per setting name)."""
+    return {c: float(rows[c].iloc[0]) for c in SETTING_COLUMNS}
+
+
+def conditions_text(row) -> str:
+    """"T = 25, Phi = 0.30, pole_length 3": what differs from CartPole-v1 with dense reward, no noise."""
+    from suites.envs.cartpole import PHYSICS
+
+    parts = []
+    if pd.notna(row.get("reward_T")):
+        parts.append(f"sparse reward T = {row['reward_T']:g}")
+    if row.get("noise_phi", 0) > 0:
+        parts.append(f"observation noise Phi = {row['noise_phi']:.2f}")
+    parts += [f"{name} {row[name]:g}" for name, (default, _) in PHYSICS.items()
+              if pd.notna(row.get(name)) and row[name] != default]
+    return ", ".join(parts) or "the task's default MDP, dense reward, no noise"
 
 
 def bootstrap_ranks(values: dict[str, np.ndarray], n_boot: int = N_BOOT, seed: int = SEED) -> dict[str, np.ndarray]:
@@ -125,7 +145,7 @@ def to_markdown(table: pd.DataFrame) -> str:
                  f"{r['p_rank1']:.2f}", r["seeds"], f"{r.get('env_steps', 0):,}",
                  f"{r.get('wall_time_s', float('nan')):.0f}", r.get("machine", ""), r.get("demonstrations", 0)]
                 for _, r in g.iterrows()]
-        lines += [f"## {setting}", "", f"Scored by {g['scored_by'].iloc[0]}.", "",
+        lines += [f"## {setting}", "", f"Conditions: {conditions_text(g.iloc[0])}. Scored by {g['scored_by'].iloc[0]}.", "",
                   markdown_table(["rank", "method", "final (mean)", "95% CI", "IQM", "mean rank", "P(rank 1)", "seeds",
                                   "env steps", "wall time (s)", "machine", "demonstrations"], rows), ""]
     return "\n".join(lines)

@@ -26,7 +26,7 @@ from suites.analysis.tables import frame_table, markdown_table
 from suites.definition.claims import load_claims
 from suites.definition.protocol import (EVAL_EPISODES, FINAL_EPISODES, JUMP_START_EPISODES, SOLVED_WINDOW,
                                         SOLVED_WITHIN)
-from suites.definition.registry import load_methods, load_tasks, noise_setting_name
+from suites.definition.registry import load_methods, load_tasks
 from suites.store.knowledge import load_knowledge
 from suites.store.phases import checkpoint_rows, fixed_policy_rows, noise_rows, training_rows
 from suites.store.runs import manifest_sha256, read_manifest, read_records
@@ -213,7 +213,7 @@ def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
     for method, g in evals.groupby("method", sort=False):
         cells = []
         for phi in setting["noise"]:
-            r = g[g["setting"] == noise_setting_name(setting["name"], phi)]["true_return"]
+            r = g[g["noise_phi"] == phi]["true_return"]  # ``evals``: the setting's noise rows
             cells.append(f"{r.mean():.1f} ± {r.std(ddof=0):.1f}" if len(r) else "-")
         rows.append([label(methods, method), *cells])
     return markdown_table(["method", *(f"Phi = {p:.2f}" for p in setting["noise"])], rows)

@@ -280,7 +280,8 @@ def noise_rows(spec: dict, seed: int, task, policy, after_episode: int, start: f
         for i, (ret, length) in enumerate(zip(returns, lengths)):
             rows.append({"setting": name, "phase": "eval", "after_episode": after_episode, "episode": i + 1,
                          "env_steps": int(steps[i]), "length": int(length), "true_return": float(ret),
-                         "agent_return": float(ret), "knowledge_share": math.nan, "wall_time": wall})
+                         "agent_return": float(ret), "knowledge_share": math.nan, "wall_time": wall,
+                         "noise_phi": float(phi)})
     envs.close()
     return rows
 
@@ -292,8 +293,11 @@ def worker_info() -> dict:
     return {"node": platform.node(), "pid": os.getpid(), "cpu_model": cpu_model(), **compute_info()}
 
 
-def _seed_frame(spec: dict, seed: int, rows: list[dict]) -> pd.DataFrame:
-    frame = pd.DataFrame(rows)
+def _seed_frame(spec: dict, seed: int, rows: list[dict], env: str) -> pd.DataFrame:
+    """One seed's rows with the run's keys and the setting columns (``runs.SETTING_COLUMNS``; a
+    noise row keeps its own Phi)."""
+    own = runs.setting_columns(spec["setting"], env)
+    frame = pd.DataFrame([{**own, **row} for row in rows])
     frame.insert(0, "seed", seed)
     frame.insert(0, "method", spec["method"]["name"])
     frame.insert(0, "suite", spec["suite"])
@@ -333,7 +337,7 @@ def run_trial(spec: dict) -> dict:
             if rec.episode == episodes:  # this seed is done: its policy is final, its records complete
                 if spec["setting"]["noise"]:
                     rows[i] += noise_rows(spec, seeds[i], task, policy_of(i), episodes if learns else 0, start)
-                written[i] = _seed_frame(spec, seeds[i], rows[i])
+                written[i] = _seed_frame(spec, seeds[i], rows[i], task.env)
                 if not spec.get("calibrate"):  # a timed block writes at the end, after its second calibration
                     runs.write_trial(run_dir, ids[i], written[i], info)
         if len(written) != len(seeds):

@@ -13,14 +13,20 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
 
 import pandas as pd
 
+# the conditions an episode ran in, as numbers (NaN where they do not apply), so that
+# ``groupby("noise_phi")`` needs no parsing of setting names: the sparse-reward period T (NaN: dense
+# reward), the observation noise Phi (0: none), and CartPole's physics (NaN for the PLE games)
+PHYSICS_COLUMNS = ["pole_length", "cart_mass", "pole_mass", "gravity", "force_mag", "tau"]  # suites.envs.cartpole.PHYSICS
+SETTING_COLUMNS = ["reward_T", "noise_phi", *PHYSICS_COLUMNS]
 COLUMNS = ["suite", "setting", "method", "seed", "phase", "after_episode", "episode", "env_steps", "length",
-           "true_return", "agent_return", "knowledge_share", "wall_time"]
+           "true_return", "agent_return", "knowledge_share", "wall_time", *SETTING_COLUMNS]
 # phase "train": a learning episode; "eval": a greedy or fixed-policy episode. after_episode: the
 # training episode an evaluation follows (a learner's checkpoint, or the last one for a noise
 # evaluation); 0 where no training precedes it (fixed policies) and on training rows. The row kinds
@@ -120,12 +126,47 @@ def combine(run_dir: Path) -> pd.DataFrame:
     if not files:
         frame = pd.DataFrame(columns=COLUMNS)
     else:
-        frame = pd.concat([with_after_episode(pd.read_parquet(f)) for f in files], ignore_index=True)[COLUMNS]
+        manifest = _manifest_if_any(run_dir)
+        frame = pd.concat([with_setting_columns(with_after_episode(pd.read_parquet(f)), manifest) for f in files],
+                          ignore_index=True)[COLUMNS]
         frame = frame.sort_values(SORT_KEYS, kind="stable")
         frame = frame.reset_index(drop=True)
     atomic_write_bytes(run_dir / "records.parquet", frame.to_parquet(index=False))
     atomic_write_bytes(run_dir / "records.csv", frame.to_csv(index=False).encode())
     return frame
+
+
+def setting_columns(setting: dict, env: str) -> dict[str, float]:
+    """The setting columns of a (manifest or trial-spec) setting's own rows; ``noise_phi`` is 0 here
+    (its noise rows set their Phi). ``env``: the task's environment (physics only for CartPole)."""
+    from suites.envs.cartpole import PHYSICS
+
+    physics = {name: default for name, (default, _) in PHYSICS.items()} | (setting.get("physics") or {})
+    cartpole = env == "cartpole"
+    return {"reward_T": float(setting["sparse_T"]) if setting.get("sparse_T") else math.nan, "noise_phi": 0.0,
+            **{name: float(physics[name]) if cartpole else math.nan for name in PHYSICS_COLUMNS}}
+
+
+def with_setting_columns(frame: pd.DataFrame, manifest: dict | None) -> pd.DataFrame:
+    """Records written before the setting columns existed get them from the run's manifest (its
+    settings, their noise levels and tasks); rows of a setting the manifest does not name stay NaN."""
+    missing = [c for c in SETTING_COLUMNS if c not in frame]
+    if not missing:
+        return frame
+    values: dict[str, dict] = {}
+    if manifest is not None:
+        from suites.definition.registry import load_tasks, noise_setting_name
+
+        tasks = load_tasks()
+        for setting in (manifest.get("suite") or {}).get("settings", []):
+            task = tasks.get(setting.get("task"))
+            own = setting_columns(setting, task.env if task else "")
+            values[setting["name"]] = own
+            for phi in setting.get("noise", []):
+                values[noise_setting_name(setting["name"], phi)] = {**own, "noise_phi": float(phi)}
+    filled = pd.DataFrame([values.get(name, {}) for name in frame["setting"]], index=frame.index,
+                          columns=SETTING_COLUMNS, dtype=float)
+    return frame.assign(**{c: filled[c] for c in missing})
 
 
 def with_after_episode(frame: pd.DataFrame) -> pd.DataFrame:
@@ -147,7 +188,15 @@ def read_records(run_dir: Path) -> pd.DataFrame:
         frame = pd.read_parquet(path)
     except Exception as exc:  # pyarrow raises several types for damaged files
         raise RunDirError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from None
-    return with_after_episode(frame)
+    return with_setting_columns(with_after_episode(frame), _manifest_if_any(run_dir))
+
+
+def _manifest_if_any(run_dir: Path) -> dict | None:
+    path = Path(run_dir) / "manifest.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
 
 
 def read_manifest(run_dir: Path, require: tuple[str, ...] = ()) -> dict:
