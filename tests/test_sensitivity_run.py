@@ -91,8 +91,16 @@ def test_the_shipped_sensitivity_suite_plans_its_cells():
     out = subprocess.run([sys.executable, "-m", "suites", "run", "sensitivity", "--dry-run"], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.startswith("suite sensitivity: 480 trials")
+    assert out.stdout.startswith("suite sensitivity: 430 trials")
     suite = load_suite("sensitivity")
     switch = [s for s in suite.settings if "rlbnk_switch" in s.methods]
     assert len({(s.expert, s.expert_epsilon, s.demo_pairs) for s in switch if s.switch_threshold is None
-                and s.knowledge_thresholds is None and s.demos == "shared"}) == 24 + 1  # the grid and the default
+                and s.knowledge_thresholds is None and s.demos == "shared"}) == 6 * 4  # the grid, defaults included
+    # no cell runs twice: every (method, resolved factor values) comes from one setting alone
+    from suites.analysis.sensitivity import resolve
+    from suites.definition.registry import load_methods, load_tasks
+
+    methods, tasks = load_methods(), load_tasks()
+    arms = [(m, tuple(resolve(s, methods[m], tasks[s["task"]]).items()))
+            for s in suite.to_dict()["settings"] for m in s["methods"]]
+    assert len(arms) == len(set(arms))
