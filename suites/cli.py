@@ -111,7 +111,62 @@ def build_parser() -> argparse.ArgumentParser:
     expert.add_argument("--name", default="ppo",
                         help="expert name, file <task>-<name>.npz (default ppo; a target below 500 needs "
                              "another, e.g. ppo100)")
+    add_policy_commands(sub)
     return parser
+
+
+def _physics_item(text: str) -> tuple[str, float]:
+    from suites.execution.reevaluate import parse_physics_item
+
+    try:
+        return parse_physics_item(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _phi(text: str) -> float:
+    from suites.execution.reevaluate import check_noise
+
+    try:
+        return check_noise(float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}") from None
+
+
+def add_policy_commands(sub) -> None:
+    """``watch`` and ``evaluate``: what the saved policies of a run (policies/) are for."""
+    watch = sub.add_parser("watch", help="a saved policy playing its setting, as an animated GIF")
+    watch.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    watch.add_argument("--setting", required=True)
+    watch.add_argument("--method", required=True)
+    watch.add_argument("--seed", type=int, required=True)
+    watch.add_argument("--episodes", type=_positive_int, default=1,
+                       help="episodes of the final greedy checkpoint to show (default 1, at most 10)")
+    watch.add_argument("--out", type=Path, help="GIF file (default RUN_DIR/watch/<setting>__<method>__seed<N>.gif)")
+    evaluate = sub.add_parser("evaluate", help="re-evaluate every saved CartPole policy of a run under new "
+                              "physics or observation noise (writes RUN_DIR/evaluations/)")
+    evaluate.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    condition = evaluate.add_mutually_exclusive_group(required=True)
+    condition.add_argument("--physics", type=_physics_item, nargs="+", metavar="KEY=VALUE",
+                           help="CartPole physics (pole_length, cart_mass, pole_mass, gravity, force_mag, tau)")
+    condition.add_argument("--noise", type=_phi, nargs="+", metavar="PHI",
+                           help="observation noise levels, the noise suite's protocol")
+
+
+def cmd_watch(args) -> int:
+    from suites.analysis.watch import watch
+
+    watch(args.run_dir, args.setting, args.method, args.seed, args.episodes, args.out)
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from suites.execution.reevaluate import reevaluate
+
+    physics = dict(args.physics) if args.physics is not None else None
+    noise = list(dict.fromkeys(args.noise)) if args.noise is not None else None
+    reevaluate(args.run_dir, physics=physics, noise=noise)
+    return 0
 
 
 def cmd_list() -> int:
@@ -283,6 +338,8 @@ def main(argv: list[str] | None = None) -> int:
 
             _warn_drift()
             return run_check(update=args.update, num_cpus=args.num_cpus, log=lambda line: print(line, flush=True))
+        if args.command in ("watch", "evaluate"):
+            return cmd_watch(args) if args.command == "watch" else cmd_evaluate(args)
         return cmd_expert(args)
     except (*USER_ERRORS, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)

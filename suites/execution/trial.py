@@ -41,7 +41,7 @@ from suites.execution.artifacts import NoisyExpert, key_of
 from suites.execution.evaluation import greedy_episodes, make_vector_cartpole, noisy_returns
 from suites.experts import load_expert
 from suites.store import demos as demo_files
-from suites.store import runs
+from suites.store import policies, runs
 from suites.store.knowledge import load_knowledge
 from suites.store.runs import trial_id
 
@@ -333,6 +333,9 @@ def run_trial(spec: dict) -> dict:
             if rec.episode == episodes:  # this seed is done: its policy is final, its records complete
                 if spec["setting"]["noise"]:
                     rows[i] += noise_rows(spec, seeds[i], task, policy_of(i), episodes if learns else 0, start)
+                if policy_of is not None:  # before its records, which mark the seed finished (resume)
+                    policies.save_policy(run_dir, ids[i], spec, seeds[i], policy_of(i), checkpoint_seeds(seeds[i]),
+                                         episodes if learns else 0, rec.env_steps if learns else 0)
                 written[i] = _seed_frame(spec, seeds[i], rows[i])
                 if not spec.get("calibrate"):  # a timed block writes at the end, after its second calibration
                     runs.write_trial(run_dir, ids[i], written[i], info)

@@ -6,6 +6,8 @@
     <run_dir>/trials/<id>.error    the traceback of a block that failed, for each of its unfinished seeds
     <run_dir>/records.parquet      all trials' records, plus records.csv
     <run_dir>/artifacts/           shared demonstrations and knowledge modules
+    <run_dir>/policies/<id>.npz    each seed's final policy (``suites.store.policies``), written before its records
+    <run_dir>/evaluations/         saved policies under new conditions (``python -m suites evaluate``)
     <run_dir>/report/              figures and tables (``python -m suites report``)
 """
 

@@ -78,8 +78,13 @@ class PLEGame(gym.Env):
         """PLE ``getGameState()`` of the current frame."""
         return self._state()
 
+    def frame(self) -> np.ndarray:
+        """The current (height, width, 3) uint8 frame, drawn from the game state whatever the
+        ``render_mode`` (``python -m suites watch`` draws the suite's own environments)."""
+        return self._draw()
+
     def render(self):
         """An (height, width, 3) uint8 frame in ``rgb_array`` mode (else None)."""
         if self.render_mode != "rgb_array":
             return None
-        return self._draw()
+        return self.frame()

@@ -1,0 +1,233 @@
+"""Saved policies: ``policies/<trial id>.npz``, one per seed of a learning trial (and behaviour cloning),
+written when the seed finishes, before its records (so a seed with records has its policy).
+
+A file holds the seed's network weights and, as JSON in ``meta``, what rebuilds the greedy policy
+from it: the method (name, learner, guide, switch threshold), the learner's params, the task, the
+setting (its MDP), the observation scaling, the environment seeds of its final greedy checkpoint and
+the knowledge module it used, referenced by file name in the run's ``artifacts/`` and sha256 (never
+copied). Weights per kind:
+
+- ``ppo`` (PPO, RLBNK-concat, RLBNK-switch, PPO-finetune): the seed's whole PPO state
+  (``baselines.ppo.PPO.state_dict``: parameters, Adam moments, return statistics), so training could
+  go on from it;
+- ``dqfd``: the Q-network, as one float32 vector in torch's ``parameters_to_vector`` order;
+- ``bc``: the classifier's six float64 arrays (``baselines.mlp.NumpyMLP``).
+
+:func:`load_policy` rebuilds the policy through the learner's own classes, so it computes what the
+trained one computed, bit for bit (``tests/test_policies.py``). Saving only reads the weights.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from suites.store.knowledge import load_knowledge
+from suites.store.runs import RunDirError, atomic_write_bytes
+
+POLICY_FORMAT = 1
+FOLDER = "policies"
+PPO_STATE = ("theta", "adam_m", "adam_v", "adam_t", "return_mean", "return_std", "updates")
+
+
+class PolicyFileError(RunDirError):
+    """A policy file, or the artifact it references, that is missing or cannot be read (one line)."""
+
+
+def policy_path(run_dir: Path, trial_id: str) -> Path:
+    return Path(run_dir) / FOLDER / f"{trial_id}.npz"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _kind_and_arrays(policy) -> tuple[str | None, dict, dict]:
+    """(kind, weight arrays, shape facts) of a trained policy object, read without changing it; kind
+    None for a policy of another class."""
+    from baselines.bc import BCPolicy
+    from baselines.dqfd import GreedyPolicy as DQfDGreedy
+    from baselines.ppo import GreedyPolicy as PPOGreedy
+
+    if isinstance(policy, PPOGreedy):
+        agent = policy.agent
+        state = agent.state_dict()[policy.i]
+        extra = agent.guide.extra_dim if agent.guide is not None else 0
+        return "ppo", state, {"obs_dim": agent.in_dim - extra, "n_actions": agent.n_actions,
+                              "obs_scale": agent.obs_scale}
+    if isinstance(policy, DQfDGreedy):
+        agent = policy.agent
+        q_net = agent.layout.to_torch(agent.nets.theta[policy.i])
+        return "dqfd", {"q_net": q_net}, {"obs_dim": agent.obs_dim, "n_actions": agent.n_actions,
+                                          "obs_scale": agent.obs_scale}
+    if isinstance(policy, BCPolicy):
+        arrays = {f"w{k}": w for k, w in enumerate(policy.net.weights)}
+        return "bc", arrays, {"obs_dim": int(policy.net.weights[0].shape[0]), "n_actions": policy.n_actions,
+                              "obs_scale": policy.obs_scale,
+                              "bc": {"train_accuracy": policy.train_accuracy, "heldout_accuracy": policy.heldout_accuracy,
+                                     "epochs": policy.epochs, "best_epoch": policy.best_epoch}}
+    return None, {}, {}  # a learner without a file format here (e.g. a plug-in's own policy)
+
+
+def save_policy(run_dir: Path, trial_id: str, spec: dict, seed: int, policy, eval_seeds: list[int],
+                after_episode: int, env_steps: int) -> Path | None:
+    """Write seed ``seed``'s policy of the block ``spec`` atomically; ``eval_seeds``: the environment
+    seeds of its final greedy checkpoint; ``after_episode``/``env_steps``: the training it had (0 for
+    behaviour cloning). A policy of a class this format does not know is not saved (returns None):
+    the trial must not fail for want of a file format."""
+    kind, arrays, facts = _kind_and_arrays(policy)
+    if kind is None:
+        return None
+    knowledge = None
+    if spec.get("knowledge_path"):
+        path = Path(spec["knowledge_path"])
+        knowledge = {"file": path.name, "sha256": _sha256(path)}
+    scale = facts.pop("obs_scale")
+    meta = {
+        "format": POLICY_FORMAT, "kind": kind, "trial_id": trial_id, "suite": spec["suite"], "seed": int(seed),
+        "task": spec["setting"]["task"], "setting": spec["setting"], "method": spec["method"],
+        "params": spec["params"], "obs_scale": None if scale is None else scale.to_dict(),
+        "knowledge": knowledge, "eval_seeds": [int(s) for s in eval_seeds],
+        "after_episode": int(after_episode), "env_steps": int(env_steps), **facts,
+    }
+    buffer = io.BytesIO()
+    np.savez(buffer, meta=np.array(json.dumps(meta, sort_keys=True, default=_json_number)),
+             **{k: np.asarray(v) for k, v in arrays.items()})
+    out = policy_path(run_dir, trial_id)
+    atomic_write_bytes(out, buffer.getvalue())
+    return out
+
+
+def _json_number(value):
+    """numpy scalars in params or BC's metrics as plain numbers (NaN stays NaN: json writes it)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+@dataclass
+class SavedPolicy:
+    """A rebuilt greedy policy and what its file says about it."""
+
+    meta: dict
+    policy: object  # baselines.ppo.GreedyPolicy, baselines.dqfd.GreedyPolicy or baselines.bc.BCPolicy
+    path: Path
+
+    @property
+    def setting(self) -> str:
+        return self.meta["setting"]["name"]
+
+    @property
+    def method(self) -> str:
+        return self.meta["method"]["name"]
+
+    @property
+    def seed(self) -> int:
+        return self.meta["seed"]
+
+    @property
+    def guide(self) -> str:
+        return self.meta["method"]["guide"]
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        return self.policy.act_batch(np.asarray(obs))
+
+    def decide_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(greedy actions, where the knowledge module decided them) for obs (N, d)."""
+        if hasattr(self.policy, "decide_batch"):
+            return self.policy.decide_batch(np.asarray(obs))
+        actions = self.act_batch(obs)
+        return actions, np.zeros(len(actions), dtype=bool)
+
+
+def read_meta(path: Path) -> dict:
+    """The JSON ``meta`` of a policy file alone (listing a run's policies loads no network)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"][()]))
+    except FileNotFoundError:
+        raise PolicyFileError(f"{path}: file not found") from None
+    except Exception as exc:  # zipfile, numpy and json raise several types for a damaged file
+        raise PolicyFileError(f"{path}: not a readable policy file ({type(exc).__name__}: {exc})") from None
+    if meta.get("format") != POLICY_FORMAT:
+        raise PolicyFileError(f"{path}: policy format {meta.get('format')!r}, this suite reads {POLICY_FORMAT}")
+    return meta
+
+
+def _knowledge(meta: dict, run_dir: Path, path: Path):
+    ref = meta["knowledge"]
+    if ref is None:
+        return None
+    artifact = run_dir / "artifacts" / ref["file"]
+    if not artifact.exists():
+        raise PolicyFileError(f"{path}: its knowledge module {artifact} is missing")
+    if _sha256(artifact) != ref["sha256"]:
+        raise PolicyFileError(f"{path}: its knowledge module {artifact} has changed since training (sha256 differs)")
+    return load_knowledge(artifact)[0]
+
+
+def _guide(method: dict, knowledge):
+    from rlbnk.policies import ConcatPolicy, SwitchPolicy
+
+    if method["guide"] == "switch":
+        return SwitchPolicy(knowledge, method["threshold"])
+    if method["guide"] == "concat":
+        return ConcatPolicy(knowledge)
+    return None
+
+
+def load_policy(path: Path, run_dir: Path | None = None) -> SavedPolicy:
+    """Rebuild the greedy policy of a policy file; its knowledge module is read from ``run_dir``'s
+    artifacts (default: the run folder the file is in) and must have the sha256 it was trained with."""
+    path = Path(path)
+    run_dir = Path(run_dir) if run_dir is not None else path.parent.parent
+    meta = read_meta(path)
+    from baselines.obs_scale import ObsScale
+
+    scale = ObsScale.from_dict(meta["obs_scale"]) if meta["obs_scale"] else None
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if k != "meta"}
+    kind = meta["kind"]
+    if kind == "ppo":
+        from baselines.ppo import PPO, PPOConfig
+
+        agent = PPO(meta["obs_dim"], meta["n_actions"], PPOConfig(**meta["params"]), [meta["seed"]],
+                    _guide(meta["method"], _knowledge(meta, run_dir, path)), obs_scale=scale)
+        agent.load_state_dict([{k: arrays[k][()] if arrays[k].ndim == 0 else arrays[k] for k in PPO_STATE}])
+        policy = agent.policy(0)
+    elif kind == "dqfd":
+        from baselines.dqfd import DQfD, DQfDConfig
+
+        agent = DQfD(meta["obs_dim"], meta["n_actions"], DQfDConfig(**meta["params"]), [meta["seed"]], None,
+                     obs_scale=scale)
+        layout = agent.layout
+        zeros = np.zeros(layout.size, dtype=np.float32)
+        # load_state_dict wants a whole state: the Q-network, and an untouched target and Adam state
+        agent.load_state_dict([{"q_net": layout.module(layout.from_torch(arrays["q_net"])).state_dict(),
+                                "target": arrays["q_net"], "adam_m": zeros, "adam_v": zeros, "adam_t": 0,
+                                "updates": 0, "pretrained": True}])
+        policy = agent.policy(0)
+    elif kind == "bc":
+        from baselines.bc import BCPolicy
+        from baselines.mlp import NumpyMLP
+
+        facts = meta["bc"]
+        policy = BCPolicy(net=NumpyMLP([arrays[f"w{k}"] for k in range(6)]), n_actions=meta["n_actions"],
+                          train_accuracy=facts["train_accuracy"], heldout_accuracy=facts["heldout_accuracy"],
+                          train_loss=math.nan, heldout_loss=math.nan, epochs=facts["epochs"],
+                          best_epoch=facts["best_epoch"], heldout_index=np.zeros(0, dtype=np.int64),
+                          obs_scale=scale)
+    else:
+        raise PolicyFileError(f"{path}: unknown policy kind {kind!r}")
+    return SavedPolicy(meta, policy, path)
+
+
+def saved_policies(run_dir: Path) -> list[Path]:
+    """The run's policy files, in name order."""
+    return sorted((Path(run_dir) / FOLDER).glob("*.npz"))
