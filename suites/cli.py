@@ -58,10 +58,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m suites", description="RLBNK reproduction suite")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    sub.add_parser("list", help="list suites, their settings and methods")
+    listing = sub.add_parser("list", help="list suites, their settings and methods")
+    listing.add_argument("suite", nargs="?", help="only this suite: a name, or a path to a suite file (with the "
+                         "tasks.toml and methods.toml of its folder)")
 
     run = sub.add_parser("run", help="run a suite under Ray Tune, then write its report")
-    run.add_argument("suite", help="suite name (see `list`)")
+    run.add_argument("suite", help="suite name (see `list`), or a path to a suite file: a name containing '/' or "
+                     "ending in .toml (tasks.toml and methods.toml in its folder add or override tasks and methods)")
     run.add_argument("--seeds", type=_seeds, help="number of seeds (0..N-1), or 'auto': rounds of seeds, added "
                      "only where claims are undecided (alpha spending); default: the suite's")
     run.add_argument("--max-seeds", type=_at_least_two, default=30, help="--seeds auto: the cap (default 30)")
@@ -171,27 +174,34 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def cmd_list() -> int:
-    from suites.definition.registry import list_suites, load_methods, load_suite
+def cmd_list(target: str | None = None) -> int:
+    from suites.definition.registry import extended, list_suites, load_methods, suite_named
 
-    methods = load_methods()
-    for name in list_suites():
-        suite = load_suite(name)
+    suites = [suite_named(target)] if target else [suite_named(name) for name in list_suites()]
+    with extended(suites[0].definitions if target else None):  # a suite file's own methods are listed too
+        methods = load_methods()
+    for suite in suites:
         settings = ", ".join(f"{s.name} ({s.episodes} ep.)" for s in suite.settings)
-        print(f"{name}: {suite.description}")
+        print(f"{suite.name}: {suite.description}" + (f" ({suite.path})" if suite.definitions else ""))
         print(f"    settings: {settings}")
         print(f"    methods:  {', '.join(suite.methods)}; seeds: {suite.seeds}; trials: {suite.n_trials}")
     print("methods:")
     for m in methods.values():
-        print(f"    {m.name:<22} {m.description}")
+        print(f"    {m.name:<22} {m.description}" + (f" (plug-in {m.learner})" if m.is_plugin else ""))
     return 0
 
 
 def cmd_run(args) -> int:
-    from suites.definition.registry import load_suite
+    from suites.definition.registry import extended, suite_named
+
+    suite = suite_named(args.suite)
+    with extended(suite.definitions):  # a suite file's own tasks and methods, for everything the run does
+        return _run(args, suite)
+
+
+def _run(args, suite) -> int:
     from suites.execution.runner import RunError, execute, new_run_dir, plan
 
-    suite = load_suite(args.suite)
     seeds, episodes, smoke = args.seeds, args.episodes, args.smoke
     adaptive = None
     if args.resume is not None:
@@ -199,10 +209,12 @@ def cmd_run(args) -> int:
             raise RunError("--resume and --out both name the run folder: give one")
         from suites.store.runs import read_manifest
 
-        before = read_manifest(args.resume).get("plan") or {}
+        manifest = read_manifest(args.resume)
+        before = manifest.get("plan") or {}
         if before.get("suite") != suite.name:
-            raise RunError(f"--resume {args.resume}: that folder holds a run of suite {before.get('suite')!r}, "
-                           f"not {suite.name!r}")
+            file = ((manifest.get("suite") or {}).get("definitions") or {}).get("file")  # a run of a suite file
+            raise RunError(f"--resume {args.resume}: that folder holds a run of suite {before.get('suite')!r}"
+                           + (f" (from {file})" if file else "") + f", not {suite.name!r}")
         seeds, episodes, smoke = seeds or before["seeds"], episodes or before["episodes"], smoke or before["smoke"]
         adaptive = before.get("adaptive")  # None for a fixed run, which --seeds auto continues as its first round
     if seeds == "auto":
@@ -321,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.command == "list":
-            return cmd_list()
+            return cmd_list(args.suite)
         if args.command == "run":
             return cmd_run(args)
         if args.command == "report":

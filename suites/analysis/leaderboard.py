@@ -21,7 +21,7 @@ from suites.analysis.html import markdown_to_html
 from suites.analysis.metrics import per_seed_evals, per_seed_metrics
 from suites.analysis.tables import markdown_table
 from suites.definition.protocol import FINAL_EPISODES
-from suites.definition.registry import TRAINING_LEARNERS, load_methods, load_tasks, noise_names
+from suites.definition.registry import extended, load_methods, load_tasks, noise_names
 from suites.store.phases import checkpoint_rows, fixed_policy_rows, noise_rows, training_rows
 from suites.store.runs import SETTING_COLUMNS, RunDirError, read_manifest, read_records
 
@@ -31,10 +31,11 @@ SEED = 0
 
 def collect(run_dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
     """Per-seed final returns of every run folder, with each run's cost and demonstration use."""
-    tasks, methods = load_tasks(), load_methods()
     frames, costs = [], {}
     for run_dir in run_dirs:
         manifest = read_manifest(run_dir, require=("suite",))
+        with extended(manifest["suite"].get("definitions")):  # a suite file's own tasks and methods
+            tasks, methods = load_tasks(), load_methods()
         records = read_records(run_dir)
         machine = manifest.get("machine", {})
         for setting in manifest["suite"]["settings"]:
@@ -100,8 +101,18 @@ def bootstrap_ranks(values: dict[str, np.ndarray], n_boot: int = N_BOOT, seed: i
     return {m: ranks[i] for i, m in enumerate(names)}
 
 
-def leaderboard(per_seed: pd.DataFrame, costs: dict) -> pd.DataFrame:
-    methods = load_methods()
+def run_methods(run_dirs: list[Path]) -> dict:
+    """The methods of every run folder, a suite file's own among them (the first run's where two differ)."""
+    out = {}
+    for run_dir in run_dirs:
+        with extended(read_manifest(run_dir, require=("suite",))["suite"].get("definitions")):
+            out = {**load_methods(), **out}
+    return out
+
+
+def leaderboard(per_seed: pd.DataFrame, costs: dict, methods: dict | None = None) -> pd.DataFrame:
+    """``methods``: labels and kinds (default: the package's)."""
+    methods = load_methods() if methods is None else methods
     rows = []
     for setting, g in per_seed.groupby("setting", sort=True):
         # like with like: greedy returns when every method of the setting has them (runs made before
@@ -116,7 +127,7 @@ def leaderboard(per_seed: pd.DataFrame, costs: dict) -> pd.DataFrame:
                 "setting": setting,
                 "method": method,
                 "label": info.label if info else method,
-                "kind": "learner" if info is None or info.learner in TRAINING_LEARNERS else "fixed policy",
+                "kind": "learner" if info is None or info.trains else "fixed policy",
                 "scored_by": "greedy evaluation" if greedy else f"training curve (last {FINAL_EPISODES} episodes)",
                 "seeds": len(v),
                 "final_mean": float(v.mean()),
@@ -152,8 +163,9 @@ def to_markdown(table: pd.DataFrame) -> str:
 
 
 def write_leaderboard(run_dirs: list[Path], out: Path, log=print) -> Path:
-    per_seed, costs = collect([Path(d) for d in run_dirs])
-    table = leaderboard(per_seed, costs)
+    run_dirs = [Path(d) for d in run_dirs]
+    per_seed, costs = collect(run_dirs)
+    table = leaderboard(per_seed, costs, run_methods(run_dirs))
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "leaderboard.csv", index=False, float_format="%.6g")
     md = to_markdown(table)

@@ -26,7 +26,7 @@ from suites.analysis.tables import frame_table, markdown_table
 from suites.definition.claims import load_claims
 from suites.definition.protocol import (EVAL_EPISODES, FINAL_EPISODES, JUMP_START_EPISODES, SOLVED_WINDOW,
                                         SOLVED_WITHIN)
-from suites.definition.registry import load_methods, load_tasks
+from suites.definition.registry import extended, load_methods, load_tasks
 from suites.store.knowledge import load_knowledge
 from suites.store.phases import checkpoint_rows, fixed_policy_rows, noise_rows, training_rows
 from suites.store.runs import manifest_sha256, read_manifest, read_records
@@ -223,8 +223,9 @@ def make_report(run_dir: Path, log=print) -> Path:
     run_dir = Path(run_dir)
     records = read_records(run_dir)
     manifest = read_manifest(run_dir, require=("suite",))
-    tasks, methods = load_tasks(), load_methods()
-    claims = load_claims()  # a broken claims file stops the report before it writes anything
+    with extended(manifest["suite"].get("definitions")):  # a suite file's own tasks and methods, from the manifest
+        tasks, methods = load_tasks(), load_methods()
+        claims = load_claims()  # a broken claims file stops the report before it writes anything
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
     suite = manifest["suite"]

@@ -6,6 +6,14 @@
   ``suites/config/hyperparams/<learner>.toml`` and per method in its ``params``.
 - ``suites/defs/<suite>.toml``: a suite = settings x methods x seeds, with budgets.
 
+A suite file elsewhere (``run PATH``, :func:`suite_named`) may bring ``tasks.toml`` and
+``methods.toml`` in its own folder: a table named like a built-in task or method overrides that
+one's fields (merged over the built-in table, then validated), a new name adds one
+(:func:`read_definitions`). Those tables travel with the suite as plain data (``Suite.definitions``,
+the manifest, every trial spec), and :func:`extended` makes :func:`load_tasks` and
+:func:`load_methods` return them merged in, wherever they run. A method may name a learner
+plug-in, ``learner = "package.module:Factory"`` (:mod:`suites.definition.plugins`).
+
 The dataclasses below are the schema (:mod:`suites.definition.schema` reads a table into them), so
 any mistake is a :class:`DefinitionError` naming the file, the field and what is allowed, and a bad
 definition stops the run before anything is trained.
@@ -14,21 +22,27 @@ definition stops the run before anything is trained.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib
 import itertools
+import json
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from suites.definition import plugins
 from suites.definition.schema import DefinitionError, Place, check_value, read_fields, read_file, rule, table_of
 
 __all__ = ["DefinitionError", "Task", "Method", "Setting", "Suite", "load_tasks", "load_methods", "load_suite",
-           "list_suites", "load_hyperparams", "config_class", "noise_setting_name", "noise_names"]
+           "list_suites", "load_hyperparams", "config_class", "noise_setting_name", "noise_names", "suite_named",
+           "is_suite_path", "read_definitions", "extended", "definitions_digest"]
 
 PACKAGE = Path(__file__).resolve().parent.parent
 DEFS_DIR = PACKAGE / "defs"
 CONFIG_DIR = PACKAGE / "config"
+USER_FILES = ("tasks", "methods")  # <kind>.toml next to a suite file: the user's tasks and methods
 
 # learner -> the config dataclass its `params` are checked against ("module:Class")
 LEARNER_CONFIGS = {
@@ -51,6 +65,76 @@ OBS_NORMS = ("none", "ranges")  # network inputs: raw, or each coordinate mapped
 # setting fields a `cross` table may vary; the short names make the generated setting names
 CROSS_FIELDS = {"expert": "expert", "expert_epsilon": "eps", "demo_pairs": "pairs", "demos": "demos",
                 "switch_threshold": "lambda", "knowledge_thresholds": "thresholds", "obs_norm": "obsnorm"}
+
+
+# ------------------------------------------------------------------------------ the user's definitions
+_ACTIVE: list[dict] = []  # the definitions in effect (see extended), innermost last
+
+
+@contextmanager
+def extended(definitions: dict | None):
+    """Inside, :func:`load_tasks` and :func:`load_methods` (of the package files) return the user's
+    tables of ``definitions`` (:func:`read_definitions`) merged in; None or {} changes nothing.
+
+    Nestable (an empty one keeps the outer one's); the suite file's folder stays on ``sys.path``
+    afterwards (its plug-ins stay imported)."""
+    if not definitions:
+        yield
+        return
+    plugins.add_to_path(definitions.get("folder"))
+    _ACTIVE.append(definitions)
+    try:
+        yield
+    finally:
+        _ACTIVE.pop()
+
+
+def _definitions(given: dict | None) -> dict:
+    return given if given is not None else (_ACTIVE[-1] if _ACTIVE else {})
+
+
+def _merged(data: dict, path: Path, user: dict | None) -> dict[str, Path]:
+    """Merge the user's tables of one kind into ``data`` (in place): a built-in name's fields are
+    overridden one by one, a new name is added. Returns the file each table's errors name."""
+    origin = dict.fromkeys(data, path)
+    if user:
+        for name, table in user["tables"].items():
+            base = data.get(name)
+            data[name] = {**base, **table} if isinstance(base, dict) and isinstance(table, dict) else table
+            origin[name] = Path(user["file"])
+    return origin
+
+
+def definitions_digest(definitions: dict) -> str:
+    """A hash of the user's tables (not of where they lie): what a resumed run must agree on."""
+    tables = {kind: (definitions.get(kind) or {}).get("tables", {}) for kind in USER_FILES}
+    return hashlib.sha256(json.dumps(tables, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def read_definitions(suite_path: Path) -> dict:
+    """The user's definitions of a suite file: ``tasks.toml`` and ``methods.toml`` in its folder
+    (each optional) as plain tables, validated now (errors name those files), with what each
+    plug-in learner needs, read by importing it once (the folder is put on ``sys.path``)."""
+    suite_path = Path(suite_path).resolve()
+    folder = suite_path.parent
+    out: dict = {"file": str(suite_path), "folder": str(folder)}
+    for kind in USER_FILES:
+        path = folder / f"{kind}.toml"
+        if path.exists():
+            out[kind] = {"file": str(path), "tables": read_file(path)}
+    plugins.add_to_path(out["folder"])
+    found = {}
+    for name, table in (out.get("methods") or {}).get("tables", {}).items():
+        learner = table.get("learner") if isinstance(table, dict) else None
+        if isinstance(learner, str) and plugins.is_plugin(learner) and learner not in found:
+            try:
+                found[learner] = plugins.plugin_info(learner)
+            except plugins.PluginError as exc:
+                Place(Path(out["methods"]["file"]), name).fail_here("learner", str(exc))
+    out["plugins"] = found
+    load_tasks(definitions=out)  # every mistake now, before anything runs
+    load_methods(definitions=out)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------- tasks
@@ -125,24 +209,28 @@ def _task(place: Place, name: str, table: Any) -> Task:
     return Task(**values)
 
 
-def load_tasks(path: Path = CONFIG_DIR / "tasks.toml") -> dict[str, Task]:
+def load_tasks(path: Path = CONFIG_DIR / "tasks.toml", definitions: dict | None = None) -> dict[str, Task]:
+    """The tasks of ``path``; those of the package's ``tasks.toml`` with the user's tasks merged in (of
+    ``definitions``, else of the innermost :func:`extended`)."""
     data = read_file(path)
+    package = Path(path) == CONFIG_DIR / "tasks.toml"
+    origin = _merged(data, path, _definitions(definitions).get("tasks") if package else None)
     bases = [n for n, t in data.items() if not (isinstance(t, dict) and "variant_of" in t)]
     tables = {}
     for name, table in data.items():
         base = table.get("variant_of") if isinstance(table, dict) else None
         if base is not None and base not in bases:
-            Place(path, name).fail_here("variant_of", f"{base!r} is not allowed; allowed: {', '.join(bases)} "
-                                        "(a task that is not itself a variant)")
+            Place(origin[name], name).fail_here("variant_of", f"{base!r} is not allowed; allowed: {', '.join(bases)} "
+                                                "(a task that is not itself a variant)")
         tables[name] = {**data[base], **table} if base is not None else table  # a variant: the base's fields, changed
-    return {name: _task(Place(path, name), name, table) for name, table in tables.items()}
+    return {name: _task(Place(origin[name], name), name, table) for name, table in tables.items()}
 
 
 # ---------------------------------------------------------------------------------------------- methods
 @dataclass(frozen=True)
 class Method:
     name: str = field(metadata=rule(read=False))
-    learner: str = field(metadata=rule(choices=LEARNERS))
+    learner: str  # one of LEARNERS, or a plug-in "package.module:Factory" (suites.definition.plugins)
     label: str = ""  # default: the name
     guide: str = field(default="none", metadata=rule(choices=GUIDES))
     threshold: float = field(default=0.8, metadata=rule(minimum=0.0))
@@ -152,18 +240,28 @@ class Method:
     eval_episodes: int = field(default=100, metadata=rule(minimum=1))
     pretrain_episodes: int = field(default=0, metadata=rule(minimum=0))
     description: str = ""
+    plugin: dict = field(default_factory=dict, metadata=rule(read=False))  # a plug-in's needs_knowledge, needs_demos
+
+    @property
+    def is_plugin(self) -> bool:
+        return plugins.is_plugin(self.learner)
 
     @property
     def needs_knowledge(self) -> bool:
-        return self.guide != "none" or self.learner == "knowledge"
+        return self.guide != "none" or self.learner == "knowledge" or self.plugin.get("needs_knowledge", False)
 
     @property
     def needs_demos(self) -> bool:
-        return self.needs_knowledge or self.learner in ("dqfd", "bc")
+        return self.needs_knowledge or self.learner in ("dqfd", "bc") or self.plugin.get("needs_demos", False)
 
     @property
     def trains(self) -> bool:
-        return self.learner in TRAINING_LEARNERS
+        return self.learner in TRAINING_LEARNERS or self.is_plugin
+
+    @property
+    def batches_seeds(self) -> bool:
+        """Whether a block may hold several seeds (a plug-in trains one seed per trial)."""
+        return not self.is_plugin
 
 
 def config_class(learner: str):
@@ -173,7 +271,10 @@ def config_class(learner: str):
 
 
 def check_params(place: Place, params: Any, learner: str = "ppo") -> dict:
-    """Hyperparameters must be fields of the learner's config, of their annotated type, in range."""
+    """Hyperparameters must be fields of the learner's config, of their annotated type, in range; a
+    plug-in's are passed through as given (read_fields has checked they form a table)."""
+    if plugins.is_plugin(learner):
+        return dict(params)
     if LEARNER_CONFIGS.get(learner) is None:
         if params:
             place.fail(place.where, f"the {learner} learner takes no params")
@@ -187,8 +288,17 @@ def check_params(place: Place, params: Any, learner: str = "ppo") -> dict:
     return values
 
 
-def _method(place: Place, name: str, table: Any) -> Method:
+def _method(place: Place, name: str, table: Any, known_plugins: dict) -> Method:
     values = read_fields(Method, place, table, given={"name": name})
+    learner = values["learner"]
+    if plugins.is_plugin(learner):
+        try:  # read_definitions has imported the user's plug-ins once; another file's are imported here
+            values["plugin"] = known_plugins.get(learner) or plugins.plugin_info(learner)
+        except plugins.PluginError as exc:
+            place.fail_here("learner", str(exc))
+    elif learner not in LEARNERS:
+        place.fail_here("learner", f"{learner!r} is not allowed; allowed: {', '.join(LEARNERS)}, "
+                        "or a plug-in 'package.module:Factory'")
     values["label"] = values.get("label") or name
     values["params"] = check_params(place.at("params"), values.get("params", {}), values["learner"])
     method = Method(**values)
@@ -199,9 +309,14 @@ def _method(place: Place, name: str, table: Any) -> Method:
     return method
 
 
-def load_methods(path: Path = CONFIG_DIR / "methods.toml") -> dict[str, Method]:
+def load_methods(path: Path = CONFIG_DIR / "methods.toml", definitions: dict | None = None) -> dict[str, Method]:
+    """The methods of ``path``; those of the package's ``methods.toml`` with the user's methods merged
+    in (of ``definitions``, else of the innermost :func:`extended`)."""
     data = read_file(path)
-    return {name: _method(Place(path, name), name, table) for name, table in data.items()}
+    user = _definitions(definitions) if Path(path) == CONFIG_DIR / "methods.toml" else {}
+    origin = _merged(data, path, user.get("methods"))
+    known = user.get("plugins") or {}
+    return {name: _method(Place(origin[name], name), name, table, known) for name, table in data.items()}
 
 
 def load_hyperparams(learner: str = "ppo") -> dict[str, dict]:
@@ -287,6 +402,8 @@ class Suite:
     smoke_episodes: int = field(default=20, metadata=rule(key="smoke.episodes", minimum=1))
     smoke_params: dict = field(default_factory=dict, metadata=rule(key="smoke.params"))
     smoke_noise_rollouts: int = field(default=20, metadata=rule(key="smoke.noise_rollouts", minimum=1))
+    definitions: dict = field(default_factory=dict, metadata=rule(read=False))  # a suite file's own tasks and
+    # methods (read_definitions); {} for a built-in suite
 
     @property
     def methods(self) -> tuple[str, ...]:
@@ -302,6 +419,8 @@ class Suite:
     def to_dict(self) -> dict:
         out = dataclasses.asdict(self)
         out["path"] = self.path.name
+        if not self.definitions:  # a built-in suite's manifest stays as it was
+            del out["definitions"]
         return out
 
 
@@ -390,20 +509,62 @@ def _crossed(place: Place, table: Any) -> list[tuple[Place, dict, dict]]:
     return out
 
 
-def load_suite(name: str, path: Path | None = None) -> Suite:
+def is_suite_path(text: str) -> bool:
+    """A command-line suite that names a file (``run PATH``) rather than a built-in suite."""
+    return "/" in text or text.endswith(".toml")
+
+
+def suite_named(text: str) -> Suite:
+    """A built-in suite by name, or a suite file by path with the tasks and methods of its folder."""
+    if not is_suite_path(text):
+        return load_suite(text)
+    path = Path(text)
+    if not path.is_file():
+        raise DefinitionError(f"{path}: suite file not found (a suite argument containing '/' or ending in .toml is a "
+                              f"path; built-in suites: {', '.join(list_suites())})")
+    if path.stem in USER_FILES:
+        raise DefinitionError(f"{path}: holds the folder's {path.stem}, not a suite; name the suite file otherwise")
+    return load_suite(path.stem, path, read_definitions(path))
+
+
+def _included(place: Place, key: str, other: Any, path: Path, definitions: dict | None,
+              within: tuple) -> tuple[Setting, ...]:
+    """The settings of an included suite: a built-in name, or (from a suite file) a sibling file
+    ``<name>.toml`` of the same folder, which shares its tasks and methods."""
+    if definitions and isinstance(other, str) and other.endswith(".toml") and "/" not in other:
+        sibling = path.parent / other
+        if not sibling.is_file() or Path(other).stem in USER_FILES:
+            place.fail_here(key, f"no suite file {other!r} next to {path.name}")
+        if sibling.resolve() in within:
+            place.fail_here(key, f"{other!r} includes itself (through {', '.join(p.name for p in within)})")
+        return load_suite(sibling.stem, sibling, definitions, within).settings
+    if other not in list_suites() or other == path.stem:
+        place.fail_here(key, f"unknown suite {other!r}; allowed: " + ", ".join(n for n in list_suites() if n != path.stem)
+                        + (", or a suite file of this folder (<name>.toml)" if definitions else ""))
+    return load_suite(other).settings
+
+
+def load_suite(name: str, path: Path | None = None, definitions: dict | None = None, _within: tuple = ()) -> Suite:
     """Load and validate a suite; unknown names list the suites that exist.
 
     A suite either lists its own ``settings`` or ``include``s other suites (``all``), whose
-    settings keep their own methods and budgets.
+    settings keep their own methods and budgets. ``definitions``: the user's tasks and methods
+    (:func:`read_definitions`), which the suite and everything run from it see.
     """
     if path is None:
         if name not in list_suites():
             raise DefinitionError(f"unknown suite {name!r}; available: {', '.join(list_suites())}")
         path = DEFS_DIR / f"{name}.toml"
+    with extended(definitions):
+        return _suite(path, definitions, _within + (Path(path).resolve(),))
+
+
+def _suite(path: Path, definitions: dict | None, within: tuple) -> Suite:
     data = read_file(path)
     place = Place(path)
     tasks, methods = load_tasks(), load_methods()
-    values = read_fields(Suite, place, data, extra=SUITE_EXTRA, given={"name": path.stem, "path": path})
+    values = read_fields(Suite, place, data, extra=SUITE_EXTRA,
+                         given={"name": path.stem, "path": path, "definitions": definitions or {}})
     values["smoke_params"] = check_params(place.at("smoke.params"), values.get("smoke_params", {}))
     suite_methods = _method_list(place, "methods", data["methods"], methods) if "methods" in data else None
     settings: list[Setting] = []
@@ -412,10 +573,7 @@ def load_suite(name: str, path: Path | None = None) -> Suite:
             place.fail_here("include", "a suite has either settings or include, not both")
         others = check_value(place, "include", data["include"], list)
         for j, other in enumerate(others):
-            if other not in list_suites() or other == path.stem:
-                place.fail_here(f"include[{j}]", f"unknown suite {other!r}; allowed: "
-                                + ", ".join(n for n in list_suites() if n != path.stem))
-            settings.extend(load_suite(other).settings)
+            settings.extend(_included(place, f"include[{j}]", other, path, definitions, within))
     else:
         if "settings" not in data:
             place.fail_here("settings", "required field is missing")

@@ -48,7 +48,7 @@ def estimate_seconds(group) -> float:
     """Estimated seconds of one block (a list of planned trials of one setting and method)."""
     t = group[0]
     n = len(group)
-    kind = t.method.learner if t.method.trains else "eval"
+    kind = ("plugin" if t.method.is_plugin else t.method.learner) if t.method.trains else "eval"
     kind = "ppo" if kind == "ppo_finetune" else kind
     episodes = t.episodes if t.method.trains else t.method.eval_episodes
     length = episode_length(t.setting.task, t.method.name)

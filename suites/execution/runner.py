@@ -20,7 +20,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from suites.definition.registry import Method, Setting, Suite, load_hyperparams, load_methods, load_tasks
+from suites.definition import plugins
+from suites.definition.registry import (Method, Setting, Suite, definitions_digest, extended, load_hyperparams,
+                                        load_methods, load_tasks)
 from suites.execution import raysession
 from suites.execution.artifacts import DEMO_SEED, build_demos, build_knowledge, demo_seed
 from suites.execution.cost import estimate_seconds
@@ -64,12 +66,18 @@ class Plan:
     def key(self) -> dict:
         """What a resumed run must agree on."""
         key = {"suite": self.suite.name, "seeds": len(self.seeds), "episodes": self.episodes, "smoke": self.smoke}
+        if self.suite.definitions:  # a suite file's own tasks and methods: a resume must find them unchanged
+            key["definitions"] = definitions_digest(self.suite.definitions)
         if self.adaptive is not None:
             key.update(seeds="auto", adaptive=self.adaptive)
         return key
 
     def describe(self, cpus: int | None = None, seeds_per_trial: int | None = None) -> str:
         """The blocks of seeds, an upper bound on env steps and the expected time (measured rates)."""
+        with extended(self.suite.definitions):
+            return self._describe(cpus, seeds_per_trial)
+
+    def _describe(self, cpus: int | None, seeds_per_trial: int | None) -> str:
         tasks = load_tasks()
         cpus = cpus or os.cpu_count() or 1
         groups = blocks(self.trials, cpus, seeds_per_trial)
@@ -86,7 +94,8 @@ class Plan:
             cost = estimate_seconds(group)
             seconds += cost
             name = block_id(t.setting.name, t.method.name, [g.seed for g in group])
-            lines.append(f"  {name:<52} {t.method.learner:<12} {episodes:>6} episodes x {len(group):>2}  "
+            learner = "plug-in" if t.method.is_plugin else t.method.learner
+            lines.append(f"  {name:<52} {learner:<12} {episodes:>6} episodes x {len(group):>2}  "
                          f"<= {steps:>11,} steps, ~{_clock(cost)}")
         lines.append(f"at most {max_steps:,} env steps; expected about {seconds / 60:.0f} CPU-minutes, "
                      f"{seconds / 60 / cpus:.0f} minutes on {cpus} CPUs (measured rates and episode lengths, "
@@ -112,7 +121,8 @@ def blocks(trials, cpus: int, seeds_per_trial: int | None = None) -> list[list[P
     size = seeds_per_trial or block_size(len(groups), n_seeds, cpus)
     out = []
     for group in groups.values():
-        if own_artifacts(group[0]):  # each seed has its own knowledge module, and a block shares one guide
+        # each seed has its own knowledge module (a block shares one guide), or a plug-in trains one seed
+        if own_artifacts(group[0]) or not group[0].method.batches_seeds:
             out += [[t] for t in group]
             continue
         n_blocks = math.ceil(len(group) / size)
@@ -126,7 +136,8 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
     for name, value in (("seeds", seeds), ("episodes", episodes)):
         if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
             raise RunError(f"--{name} must be a positive integer, got {value!r}")
-    methods = load_methods()
+    with extended(suite.definitions):
+        methods = load_methods()
     n_seeds = seeds or (suite.smoke_seeds if smoke else suite.seeds)
     trials = []
     for setting in suite.settings:
@@ -298,18 +309,25 @@ def _trainable(config: dict) -> None:
     tune.report(run_trial(config["spec"]))
 
 
-def start_ray(num_cpus: int | None, address: str | None) -> dict:
-    """Ray for this run (see :mod:`suites.execution.raysession`); on a cluster this checkout's packages are
-    shipped to the workers as ``py_modules``, so the nodes need only the dependencies."""
-    runtime_env = None
-    if address:
-        import baselines
-        import rlbnk
-        import suites
+def cluster_runtime_env(methods=()) -> dict:
+    """What a cluster's workers are sent: this checkout's three packages and the top-level package of
+    every plug-in learner among ``methods``, as ``py_modules``, so the nodes need only the dependencies."""
+    import baselines
+    import rlbnk
+    import suites
 
-        runtime_env = {"py_modules": [Path(m.__file__).parent for m in (rlbnk, baselines, suites)],
-                       "excludes": ["__pycache__"]}
-    return raysession.start(num_cpus, address, runtime_env)
+    modules = [Path(m.__file__).parent for m in (rlbnk, baselines, suites)]
+    for learner in dict.fromkeys(m.learner for m in methods if m.is_plugin):
+        path = plugins.package_path(learner)
+        if path not in modules:
+            modules.append(path)
+    return {"py_modules": modules, "excludes": ["__pycache__"]}
+
+
+def start_ray(num_cpus: int | None, address: str | None, methods=()) -> dict:
+    """Ray for this run (see :mod:`suites.execution.raysession`); on a cluster with the packages of
+    :func:`cluster_runtime_env` (``methods``: the plan's, for their plug-ins)."""
+    return raysession.start(num_cpus, address, cluster_runtime_env(methods) if address else None)
 
 
 def trial_specs(the_plan: Plan, todo: list[list[PlannedTrial]], run_dir: Path, cache: Path, calibrate: bool,
@@ -324,6 +342,8 @@ def trial_specs(the_plan: Plan, todo: list[list[PlannedTrial]], run_dir: Path, c
                          t.params, *artifacts[artifact_key(t)],
                          noise_rollouts=t.setting.noise_rollouts, cache_dir=cache, calibrate=calibrate)
         spec["estimate_s"] = estimate_seconds(group)
+        if the_plan.suite.definitions:  # the user's tables, as data: the worker's load_tasks sees them
+            spec["definitions"] = the_plan.suite.definitions
         specs.append(spec)
     return sorted(specs, key=lambda spec: -spec["estimate_s"])
 
@@ -363,8 +383,17 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
     (their record files exist) are kept, the others run again, regrouped into blocks (a seed's
     records do not depend on its block). A failing block is retried ``retries`` times before its
     unfinished seeds count as failed; the other blocks go on either way. ``calibrate``: time the
-    calibration workload beside each block (the gate's speed check).
+    calibration workload beside each block (the gate's speed check). A suite file's own tasks and
+    methods (``Suite.definitions``) are in effect throughout, and sent to every trial.
     """
+    with extended(the_plan.suite.definitions):
+        return _execute(the_plan, run_dir, num_cpus, address, log, retries, resume, cache_dir, calibrate,
+                        seeds_per_trial)
+
+
+def _execute(the_plan: Plan, run_dir: Path, num_cpus: int | None, address: str | None, log, retries: int,
+             resume: bool, cache_dir: Path | None, calibrate: bool,
+             seeds_per_trial: int | None) -> tuple[Path, list[str]]:
     if num_cpus is not None and num_cpus < 1:
         raise RunError(f"--num-cpus must be a positive integer, got {num_cpus}")
     if retries < 0:
@@ -377,7 +406,8 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
     runs.check_writable(run_dir, "run folder")  # before Ray starts: a refused run leaves nothing
     runs.check_writable(cache, "cache folder (--cache-dir)")
     log(f"suite {the_plan.suite.name}: {len(the_plan.trials)} trials -> {run_dir}")
-    ray_session = start_ray(num_cpus, address)  # an unreachable cluster fails here, before anything is written
+    methods = {t.method.name: t.method for t in the_plan.trials}.values()
+    ray_session = start_ray(num_cpus, address, methods)  # an unreachable cluster fails here, before anything is written
     import ray
 
     try:

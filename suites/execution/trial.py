@@ -34,6 +34,7 @@ from baselines.ppo import PPO, PPOConfig
 from rlbnk.policies import ConcatPolicy, SwitchPolicy, knowledge_actions
 from suites.definition import protocol
 from suites.definition.protocol import EVAL_EPISODES, FINAL_EPISODES
+from suites.definition.plugins import is_plugin
 from suites.definition.registry import Method, Setting, config_class, load_tasks, noise_setting_name
 from suites.envs.vector import make_vector_env
 from suites.envs.wrappers import sparsify
@@ -208,8 +209,12 @@ def learner_records(spec: dict, task, knowledge):
     ``policy_of(i)`` gives seed i's trained or fixed policy (``act_batch``; a learner's also
     ``decide_batch``) as of the episode just yielded, for the checkpoint and noise evaluations."""
     method, seeds = spec["method"], spec["seeds"]
-    env = training_env(spec, task)
     learner = method["learner"]
+    if is_plugin(learner):  # a user's learner (suites.definition.plugins): one seed, one gymnasium env
+        from suites.execution.plugin import plugin_records
+
+        return plugin_records(spec, task, knowledge)
+    env = training_env(spec, task)
     scale = obs_scale(spec, task)
     if learner in ("ppo", "ppo_finetune"):
         agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds, _guide(spec, knowledge),
@@ -320,7 +325,7 @@ def run_trial(spec: dict) -> dict:
     start = time.perf_counter()
     written: dict[int, pd.DataFrame] = {}
     try:
-        task = load_tasks()[spec["setting"]["task"]]
+        task = load_tasks(definitions=spec.get("definitions"))[spec["setting"]["task"]]  # a suite file's own tasks too
         knowledge = load_knowledge(spec["knowledge_path"])[0] if spec["knowledge_path"] else None
         phase, episodes, records, policy_of = learner_records(spec, task, knowledge)
         learns = phase == "train"
