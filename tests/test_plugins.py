@@ -4,6 +4,9 @@ through run, report and leaderboard."""
 
 import json
 import math
+import os
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -11,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from test_cli import cli
+from test_cluster import cluster  # noqa: F401  (the fixture: a local Ray head with token authentication)
 
 from baselines.records import EpisodeRecord
 from suites.definition import protocol
@@ -75,11 +79,20 @@ class Greedy(Random):
     needs_knowledge = "yes"
 
 
+class Where(Random):
+    """Writes where its module was imported from (a cluster's workers: the shipped copy)."""
+
+    def __init__(self, task, params, seed):
+        super().__init__(task, params, seed)
+        with open(params["out"], "w") as fh:
+            fh.write(__file__)
+
+
 NOT_CALLABLE = 3
 '''
 
 
-def plugin_folder(tmp_path, learner="mine:Random", params="{}"):
+def plugin_folder(tmp_path, learner="mine:Random", params="{}", setting=""):
     where = tmp_path / "suite"
     (where / "mine").mkdir(parents=True, exist_ok=True)
     (where / "mine" / "__init__.py").write_text(PACKAGE)
@@ -91,7 +104,7 @@ def plugin_folder(tmp_path, learner="mine:Random", params="{}"):
         name = "cartpole"
         task = "cartpole"
         episodes = 4
-    '''))
+    ''') + setting)
     return where / "s.toml"
 
 
@@ -229,6 +242,19 @@ def test_a_plugin_yielding_a_bad_record_fails_its_trial_and_writes_no_records(tm
     assert not list((tmp_path / "run2" / "trials").glob("*.parquet"))
 
 
+def test_a_plugins_trained_policy_is_evaluated_under_noise_through_its_act(tmp_path):
+    path = plugin_folder(tmp_path, params="{ action = 1 }",
+                         setting="noise = { phi = [0.1, 0.3], rollouts = 5 }\n")
+    spec = trial_spec(path, tmp_path / "run", "mine")
+    run_trial(spec)
+    records = pd.read_parquet(tmp_path / "run" / "trials" / "cartpole__mine__seed0.parquet")
+    for phi in (0.1, 0.3):
+        rows = records[records["setting"] == f"cartpole_phi{phi:.2f}"]
+        assert len(rows) == 5 and (rows["after_episode"] == 4).all() and (rows["noise_phi"] == phi).all()
+        assert rows["length"].max() < 20  # always pushing right (act = 1) drops the pole within a few steps
+    assert len(phases.checkpoint_rows(records, "cartpole")) == protocol.EVAL_EPISODES
+
+
 @pytest.fixture(scope="module")
 def example_trial(tmp_path_factory):
     """The shipped plug-in, one seed at the example suite's smoke budget, run twice (no Ray)."""
@@ -302,3 +328,19 @@ def test_the_example_runs_and_appears_in_the_report_and_the_leaderboard(tmp_path
     assert row["label"] == "Kickstarted REINFORCE" and row["kind"] == "learner" and row["scored_by"] == "greedy evaluation"
     assert row["demonstrations"] == 2000  # it used the demonstrations, through its knowledge module
     assert "Kickstarted REINFORCE" in (tmp_path / "board" / "leaderboard.md").read_text()
+
+
+@pytest.mark.slow
+def test_on_a_cluster_the_workers_import_the_shipped_package(cluster, tmp_path):  # noqa: F811
+    where = tmp_path / "where.txt"
+    path = plugin_folder(tmp_path, learner="mine:Where", params=f'{{ out = "{where}" }}')
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path), RAY_AUTH_TOKEN_PATH=cluster["token"])
+    out = subprocess.run([sys.executable, "-m", "suites", "run", str(path), "--smoke", "--address", cluster["address"],
+                          "--out", str(tmp_path / "run"), "--cache-dir", str(tmp_path / "cache"), "--no-report"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    imported = Path(where.read_text())
+    assert imported.name == "__init__.py" and imported.parent.name == "mine"
+    assert path.parent not in imported.parents  # Ray's copy of the package, not the folder's
+    assert set(pd.read_parquet(tmp_path / "run" / "records.parquet")["method"]) == {"ppo", "mine"}

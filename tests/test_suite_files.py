@@ -129,6 +129,9 @@ def test_include_takes_built_in_suites_and_sibling_files(tmp_path):
     suite = suite_named(str(path.parent / "both.toml"))
     assert [s.name for s in suite.settings][:2] == ["short", "held_out"] and "cartpole_v0" in suite.settings[2].name
     assert {s.suite for s in suite.settings} == {"held_out", "cartpole_v0"}
+    (path.parent / "normal.toml").write_text('include = ["normal"]\n')  # the built-in, not itself
+    assert [s.name for s in suite_named(str(path.parent / "normal.toml")).settings] == ["cartpole", "catcher",
+                                                                                       "flappybird"]
     (path.parent / "loop.toml").write_text('include = ["both.toml"]\n')
     (path.parent / "both.toml").write_text('include = ["loop.toml"]\n')
     assert "includes itself" in error_of(suite_named, str(path.parent / "loop.toml"))

@@ -538,8 +538,9 @@ def _included(place: Place, key: str, other: Any, path: Path, definitions: dict 
         if sibling.resolve() in within:
             place.fail_here(key, f"{other!r} includes itself (through {', '.join(p.name for p in within)})")
         return load_suite(sibling.stem, sibling, definitions, within).settings
-    if other not in list_suites() or other == path.stem:
-        place.fail_here(key, f"unknown suite {other!r}; allowed: " + ", ".join(n for n in list_suites() if n != path.stem)
+    builtin = [n for n in list_suites() if (DEFS_DIR / f"{n}.toml").resolve() != Path(path).resolve()]  # not itself
+    if other not in builtin:
+        place.fail_here(key, f"unknown suite {other!r}; allowed: " + ", ".join(builtin)
                         + (", or a suite file of this folder (<name>.toml)" if definitions else ""))
     return load_suite(other).settings
 

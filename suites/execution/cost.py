@@ -6,7 +6,9 @@ the fixed policies' rate for EVAL_EPISODES rows), PPO-finetune's pre-training an
 rollouts, and BC's fit on the demonstrations. The numbers are measurements kept
 in ``suites/config/costs.toml``: rates (env steps/s on one core for a block of S seeds) from
 ``pytest benchmarks``, episode lengths per (task, method) from the last full run. A method or task
-the file does not know gets half the step limit and the PPO rate.
+the file does not know gets half the step limit and the PPO rate, and so does a learner plug-in
+(the example, examples/my_method, stepped 1,318 env steps/s beside PPO's 999 for one seed in 200
+CartPole episodes, on the 2-core machine under load).
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ def estimate_seconds(group) -> float:
     """Estimated seconds of one block (a list of planned trials of one setting and method)."""
     t = group[0]
     n = len(group)
-    kind = ("plugin" if t.method.is_plugin else t.method.learner) if t.method.trains else "eval"
+    kind = t.method.learner if t.method.trains else "eval"
     kind = "ppo" if kind == "ppo_finetune" else kind
     episodes = t.episodes if t.method.trains else t.method.eval_episodes
     length = episode_length(t.setting.task, t.method.name)
