@@ -20,7 +20,8 @@ from baselines.records import EpisodeRecord
 from suites.definition import protocol
 from suites.definition.registry import DefinitionError, extended, load_tasks, suite_named
 from suites.envs.vector import VectorCartPole
-from suites.execution.plugin import PluginPolicy, PluginRecordError, checked_records, plugin_env
+from suites.definition.plugins import PluginError, PluginPolicy
+from suites.execution.plugin import PluginRecordError, checked_records, plugin_env
 from suites.execution.runner import artifact_key, blocks, cluster_runtime_env, plan, prepare_artifacts
 from suites.execution.trial import make_spec, run_trial
 from suites.store import phases
@@ -58,10 +59,12 @@ class Random:
             yield record
 
     def save(self, path):
-        pass
+        with open(path, "w") as fh:
+            fh.write(str(self.params.get("action", 0)))
 
     def load(self, path):
-        pass
+        with open(path) as fh:
+            self.params = {**self.params, "action": int(fh.read())}
 
 
 class NoAct:
@@ -211,8 +214,11 @@ def test_the_evaluations_see_the_plugins_act_row_by_row():
     policy = PluginPolicy(Learner(), 2, "pkg:L")
     actions, knowledge = policy.decide_batch(np.array([[-1.0, 0], [1.0, 0], [2.0, 0]]))
     assert actions.tolist() == [0, 1, 1] and knowledge.tolist() == [False, False, False]
-    with pytest.raises(PluginRecordError, match=r"act\(\) returned 2; allowed: an int in 0..1"):
-        PluginPolicy(type("Bad", (), {"act": lambda self, obs: 2})(), 2, "pkg:L").act_batch(np.zeros((1, 4)))
+    bad = type("Bad", (), {"act": lambda self, obs: 2, "save": lambda self, path: None})()
+    with pytest.raises(PluginError, match=r"act\(\) returned 2; allowed: an int in 0..1"):
+        PluginPolicy(bad, 2, "pkg:L").act_batch(np.zeros((1, 4)))
+    with pytest.raises(PluginError, match=r"save\(path\) wrote no file at the path it was given"):
+        PluginPolicy(bad, 2, "pkg:L").saved_bytes()
 
 
 def trial_spec(path, run_dir, method, seed=0, episodes=None):
@@ -278,6 +284,25 @@ def test_the_example_plugin_is_measured_by_the_suites_protocol(example_trial):
     assert (evals["env_steps"] == train["env_steps"].iloc[-1]).all()
 
 
+def test_the_example_plugins_final_policy_is_saved_and_replays_its_last_checkpoint(example_trial):
+    from suites.execution.evaluation import greedy_episodes
+    from suites.execution.reevaluate import reevaluate
+    from suites.store.policies import load_policy, policy_path
+
+    spec, (records, _) = example_trial
+    run_dir = Path(spec["run_dir"])
+    saved = load_policy(policy_path(run_dir, "cartpole__kickstart__seed0"), run_dir)
+    assert saved.meta["kind"] == "plugin" and saved.meta["knowledge"]["file"] == Path(spec["knowledge_path"]).name
+    task = load_tasks()["cartpole"]
+    from suites.envs.vector import make_vector_env
+
+    replay = greedy_episodes(saved.decide_batch, make_vector_env(task, protocol.EVAL_EPISODES), saved.meta["eval_seeds"])
+    final = phases.checkpoint_rows(records, "cartpole")
+    assert replay["true_return"].tolist() == final["true_return"].tolist()
+    frame = reevaluate(run_dir, physics={"gravity": 12.0}, log=lambda *_: None)[1]
+    assert set(frame["method"]) == {"kickstart"} and (frame["gravity"] == 12.0).all() and len(frame) == 10
+
+
 def test_the_example_plugins_records_follow_its_seed(example_trial):
     _, (a, b) = example_trial
     keep = [c for c in COLUMNS if c not in WALL_TIME_COLUMNS]
@@ -328,6 +353,13 @@ def test_the_example_runs_and_appears_in_the_report_and_the_leaderboard(tmp_path
     assert row["label"] == "Kickstarted REINFORCE" and row["kind"] == "learner" and row["scored_by"] == "greedy evaluation"
     assert row["demonstrations"] == 2000  # it used the demonstrations, through its knowledge module
     assert "Kickstarted REINFORCE" in (tmp_path / "board" / "leaderboard.md").read_text()
+    # its saved policy, played and re-evaluated like the built-in learners'
+    shown = cli("watch", str(run_dir), "--setting", "cartpole", "--method", "kickstart", "--seed", "0")
+    assert shown.returncode == 0, shown.stderr
+    assert (run_dir / "watch" / "cartpole__kickstart__seed0.gif").stat().st_size > 1000
+    noisy = cli("evaluate", str(run_dir), "--noise", "0.3")
+    assert noisy.returncode == 0, noisy.stderr
+    assert "| cartpole@noise0.30 | kickstart |" in noisy.stdout and "(60 records of 3 policies)" in noisy.stdout
 
 
 @pytest.mark.slow

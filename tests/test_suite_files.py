@@ -194,6 +194,11 @@ def test_a_suite_from_a_folder_outside_the_package_runs_reports_and_resumes(tmp_
     report = (run_dir / "report" / "report.md").read_text()
     assert "PPO (this folder's)" in report and "PPO, 100-step updates" in report
 
+    # its saved policies, re-evaluated in the folder's own MDPs (the run's definitions, from its manifest)
+    noisy = cli("evaluate", str(run_dir), "--noise", "0.3", cwd=tmp_path)
+    assert noisy.returncode == 0, noisy.stderr
+    assert "| held_out@noise0.30 | ppo_short_updates |" in noisy.stdout
+
     # resume: a deleted seed runs again, byte for byte the same
     lost = run_dir / "trials" / "held_out__ppo__seed0.parquet"
     before = pd.read_parquet(lost)

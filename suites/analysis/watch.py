@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from suites.definition.registry import load_methods, load_tasks
+from suites.definition.registry import extended, load_methods, load_tasks
 from suites.envs.cartpole import PHYSICS
 from suites.envs.ple._game import FPS as PLE_FPS
 from suites.envs.vector import make_vector_env
@@ -24,7 +24,7 @@ from suites.render.frames import env_frame
 from suites.render.gif import GifWriter
 from suites.render.overlay import annotate
 from suites.store.policies import SavedPolicy, load_policy, read_meta, saved_policies
-from suites.store.runs import RunDirError, check_writable, read_manifest
+from suites.store.runs import RunDirError, check_writable, definitions_of, read_manifest
 
 FOLDER = "watch"  # the default place of the GIFs, in the run folder
 FIXED_LEARNERS = ("expert", "knowledge")  # methods that train nothing, so save no policy
@@ -133,7 +133,11 @@ def play(saved: SavedPolicy, k: int, episodes: int, frames: GifWriter) -> Episod
 def watch(run_dir: Path, setting: str, method: str, seed: int, episodes: int = 1, out: Path | None = None,
           log=print) -> Path:
     """Write the GIF of (setting, method, seed)'s saved policy playing ``episodes`` episodes; returns its path."""
-    run_dir = Path(run_dir)
+    with extended(definitions_of(Path(run_dir))):  # a suite file's own tasks and methods
+        return _watch(Path(run_dir), setting, method, seed, episodes, out, log)
+
+
+def _watch(run_dir: Path, setting: str, method: str, seed: int, episodes: int, out: Path | None, log) -> Path:
     if not run_dir.is_dir():
         raise RunDirError(f"{run_dir}: no such run folder")
     path = find_policy(run_dir, setting, method, seed)

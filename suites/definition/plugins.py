@@ -25,7 +25,10 @@ The protocol (README "Your own method"; ``examples/my_method`` is a complete one
   suite's greedy checkpoints (after every 50th and the last episode) and noise evaluations call it
   while ``learn`` waits at its ``yield``, so it must not change the learner or draw from its random
   streams. The evaluation after the last episode runs once ``learn`` has returned.
-- **save(path)** / **load(path)** write and read the trained policy (a small file at ``path``).
+- **save(path)** / **load(path)** write and read the trained policy: one file, exactly at ``path``.
+  The trial saves each seed's final policy with it (inside ``policies/<trial id>.npz``, see
+  :mod:`suites.store.policies`); ``watch`` and ``evaluate`` rebuild it as
+  ``Factory(task, params, seed, knowledge)`` (``demos=None``) and ``load`` the file.
 
 A plug-in trains one seed per trial (no seed batching: block size 1). Its ``params`` are not checked
 against a config dataclass, only that they form a table. The package must be importable where the
@@ -37,9 +40,13 @@ driver and in the local workers), as is an installed one (``pip install -e``); o
 from __future__ import annotations
 
 import importlib
+import numbers
 import re
 import sys
+import tempfile
 from pathlib import Path
+
+import numpy as np
 
 PROTOCOL_METHODS = ("learn", "act", "save", "load")
 NEEDS = ("needs_knowledge", "needs_demos")
@@ -110,3 +117,43 @@ def package_path(learner: str) -> Path:
     if hasattr(top, "__path__"):
         return Path(list(top.__path__)[0])
     return Path(top.__file__)
+
+
+class PluginPolicy:
+    """A plug-in's ``act(obs)`` in the batched shape the evaluations call: ``act_batch(obs (N, d))`` and
+    ``decide_batch`` (actions, and where the knowledge module chose them: nowhere the suite can see),
+    and its ``save`` as the bytes of one file (what a policy file keeps)."""
+
+    def __init__(self, learner, n_actions: int, name: str):
+        self.learner, self.n_actions, self.name = learner, n_actions, name
+
+    def act(self, obs: np.ndarray) -> int:
+        action = self.learner.act(obs)
+        if isinstance(action, (bool, np.bool_)) or not isinstance(action, numbers.Integral) \
+                or not 0 <= action < self.n_actions:
+            raise PluginError(f"plug-in {self.name}: act() returned {action!r}; allowed: an int in "
+                              f"0..{self.n_actions - 1}")
+        return int(action)
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        return np.array([self.act(o) for o in np.asarray(obs)], dtype=np.int64)
+
+    def decide_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        actions = self.act_batch(obs)
+        return actions, np.zeros(len(actions), dtype=bool)
+
+    def saved_bytes(self) -> bytes:
+        """What the plug-in's ``save(path)`` writes, read back."""
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "policy"
+            self.learner.save(path)
+            if not path.is_file():
+                raise PluginError(f"plug-in {self.name}: save(path) wrote no file at the path it was given")
+            return path.read_bytes()
+
+    def load_bytes(self, data: bytes) -> None:
+        """Give the plug-in's ``load(path)`` a file holding ``data`` (what ``saved_bytes`` read)."""
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "policy"
+            path.write_bytes(data)
+            self.learner.load(path)

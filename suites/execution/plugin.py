@@ -3,7 +3,8 @@
 The trial gives the plug-in one gymnasium environment of the setting's MDP whose first reset is
 seeded with the trial seed (:func:`plugin_env`), checks every record it yields
 (:func:`checked_records`), and measures its ``act`` by the suite's own greedy checkpoints and noise
-rollouts through :class:`PluginPolicy`, the batched shape those evaluations call.
+rollouts through :class:`suites.definition.plugins.PluginPolicy`, the batched shape those evaluations
+call (which is also what the trial saves, through the plug-in's ``save``).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ OPTIONAL_FIELDS = ("knowledge_share", "wall_time")  # 0.0 and the suite's clock 
 
 
 class PluginRecordError(RuntimeError):
-    """A plug-in broke the protocol (its records, its actions); fails the trial with this one line."""
+    """A plug-in's records break the protocol; fails the trial with this one line."""
 
 
 class FirstResetSeeded(gym.Wrapper):
@@ -123,29 +124,6 @@ def checked_records(items: Iterable, episodes: int, learner: str) -> Iterator[tu
         yield 0, record
 
 
-class PluginPolicy:
-    """A plug-in's ``act(obs)`` in the batched shape the evaluations call: ``act_batch(obs (N, d))`` and
-    ``decide_batch`` (actions, and where the knowledge module chose them: nowhere the suite can see)."""
-
-    def __init__(self, learner, n_actions: int, name: str):
-        self.learner, self.n_actions, self.name = learner, n_actions, name
-
-    def act(self, obs: np.ndarray) -> int:
-        action = self.learner.act(obs)
-        if isinstance(action, (bool, np.bool_)) or not isinstance(action, numbers.Integral) \
-                or not 0 <= action < self.n_actions:
-            raise PluginRecordError(f"plug-in {self.name}: act() returned {action!r}; allowed: an int in "
-                                    f"0..{self.n_actions - 1}")
-        return int(action)
-
-    def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        return np.array([self.act(o) for o in np.asarray(obs)], dtype=np.int64)
-
-    def decide_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        actions = self.act_batch(obs)
-        return actions, np.zeros(len(actions), dtype=bool)
-
-
 def plugin_demos(spec: dict):
     """The demonstrations, their rewards the ones the agent sees (sparse under sparse reward, as DQfD's)."""
     demos = demo_files.load(spec["demos_path"])
@@ -172,5 +150,5 @@ def plugin_records(spec: dict, task, knowledge):
     agent = factory(**kwargs)
     episodes = spec["episodes"]
     records = checked_records(agent.learn(plugin_env(spec, task, seeds[0]), episodes), episodes, learner)
-    policy = PluginPolicy(agent, task.n_actions, learner)
+    policy = plugins.PluginPolicy(agent, task.n_actions, learner)
     return "train", episodes, records, lambda i: policy

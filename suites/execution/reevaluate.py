@@ -28,14 +28,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from suites.definition.registry import load_suite, load_tasks
+from suites.definition.registry import extended, load_suite, load_tasks
 from suites.envs.cartpole import PHYSICS, check_physics
 from suites.envs.vector import make_vector_env
 from suites.execution.evaluation import greedy_episodes, make_vector_cartpole, noisy_returns
 from suites.execution.trial import NOISE_SEED_OFFSET
 from suites.store.policies import SavedPolicy, load_policy, read_meta, saved_policies
-from suites.store.runs import (COLUMNS, RunDirError, atomic_write_bytes, check_writable, read_manifest,
-                               setting_columns)
+from suites.store.runs import (COLUMNS, RunDirError, atomic_write_bytes, check_writable, definitions_of,
+                               read_manifest, setting_columns)
 
 FOLDER = "evaluations"
 NOISE_SUITE = "noise"  # whose setting's protocol a noise evaluation follows
@@ -142,7 +142,11 @@ def reevaluate(run_dir: Path, physics: dict | None = None, noise: list[float] | 
     parquet file written and its records."""
     if (physics is None) == (noise is None):
         raise ValueError("give physics or noise, not both")
-    run_dir = Path(run_dir)
+    with extended(definitions_of(Path(run_dir))):  # a suite file's own tasks and methods
+        return _reevaluate(Path(run_dir), physics, noise, log)
+
+
+def _reevaluate(run_dir: Path, physics: dict | None, noise: list[float] | None, log) -> tuple[Path, pd.DataFrame]:
     if not run_dir.is_dir():
         raise RunDirError(f"{run_dir}: no such run folder")
     files = saved_policies(run_dir)

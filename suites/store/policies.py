@@ -11,7 +11,9 @@ copied). Weights per kind:
   (``baselines.ppo.PPO.state_dict``: parameters, Adam moments, return statistics), so training could
   go on from it;
 - ``dqfd``: the Q-network, as one float32 vector in torch's ``parameters_to_vector`` order;
-- ``bc``: the classifier's six float64 arrays (``baselines.mlp.NumpyMLP``).
+- ``bc``: the classifier's six float64 arrays (``baselines.mlp.NumpyMLP``);
+- ``plugin``: the file a learner plug-in's ``save(path)`` wrote, as bytes (``plugin_file``); rebuilt
+  by constructing the plug-in (the run's own tasks and methods in effect) and giving it to ``load``.
 
 :func:`load_policy` rebuilds the policy through the learner's own classes, so it computes what the
 trained one computed, bit for bit (``tests/test_policies.py``). Saving only reads the weights.
@@ -29,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from suites.store.knowledge import load_knowledge
-from suites.store.runs import RunDirError, atomic_write_bytes
+from suites.store.runs import RunDirError, atomic_write_bytes, definitions_of
 
 POLICY_FORMAT = 1
 FOLDER = "policies"
@@ -72,7 +74,10 @@ def _kind_and_arrays(policy) -> tuple[str | None, dict, dict]:
                               "obs_scale": policy.obs_scale,
                               "bc": {"train_accuracy": policy.train_accuracy, "heldout_accuracy": policy.heldout_accuracy,
                                      "epochs": policy.epochs, "best_epoch": policy.best_epoch}}
-    return None, {}, {}  # a learner without a file format here (e.g. a plug-in's own policy)
+    if hasattr(policy, "saved_bytes"):  # a learner plug-in (suites.definition.plugins.PluginPolicy)
+        data = np.frombuffer(policy.saved_bytes(), dtype=np.uint8)
+        return "plugin", {"plugin_file": data}, {"n_actions": policy.n_actions, "obs_scale": None}
+    return None, {}, {}  # a learner without a file format here
 
 
 def save_policy(run_dir: Path, trial_id: str, spec: dict, seed: int, policy, eval_seeds: list[int],
@@ -116,7 +121,7 @@ class SavedPolicy:
     """A rebuilt greedy policy and what its file says about it."""
 
     meta: dict
-    policy: object  # baselines.ppo.GreedyPolicy, baselines.dqfd.GreedyPolicy or baselines.bc.BCPolicy
+    policy: object  # baselines.ppo.GreedyPolicy, baselines.dqfd.GreedyPolicy, baselines.bc.BCPolicy or a PluginPolicy
     path: Path
 
     @property
@@ -223,9 +228,34 @@ def load_policy(path: Path, run_dir: Path | None = None) -> SavedPolicy:
                           train_loss=math.nan, heldout_loss=math.nan, epochs=facts["epochs"],
                           best_epoch=facts["best_epoch"], heldout_index=np.zeros(0, dtype=np.int64),
                           obs_scale=scale)
+    elif kind == "plugin":
+        policy = _plugin_policy(meta, arrays["plugin_file"].tobytes(), run_dir, path)
     else:
         raise PolicyFileError(f"{path}: unknown policy kind {kind!r}")
     return SavedPolicy(meta, policy, path)
+
+
+def _plugin_policy(meta: dict, data: bytes, run_dir: Path, path: Path):
+    """A plug-in's saved policy: the plug-in built as the trial built it (no demonstrations), then its
+    ``load`` given the file; the run's own tasks and methods (a suite file's) are in effect."""
+    from suites.definition import plugins
+    from suites.definition.registry import extended, load_tasks
+
+    learner = meta["method"]["learner"]
+    with extended(definitions_of(run_dir)):
+        try:
+            factory = plugins.load_factory(learner)
+            needs = plugins.needs_of(learner, factory)
+        except plugins.PluginError as exc:
+            raise PolicyFileError(f"{path}: {exc}") from None
+        kwargs = {"task": load_tasks()[meta["task"]], "params": dict(meta["params"]), "seed": meta["seed"]}
+    if needs["needs_knowledge"]:
+        kwargs["knowledge"] = _knowledge(meta, run_dir, path)
+    if needs["needs_demos"]:
+        kwargs["demos"] = None  # a trained policy is its file; the demonstrations stay in the run
+    policy = plugins.PluginPolicy(factory(**kwargs), meta["n_actions"], learner)
+    policy.load_bytes(data)
+    return policy
 
 
 def saved_policies(run_dir: Path) -> list[Path]:

@@ -201,6 +201,11 @@ def _manifest_if_any(run_dir: Path) -> dict | None:
         return None
 
 
+def definitions_of(run_dir: Path) -> dict:
+    """The tasks and methods a run's suite file brought (``suite.definitions``; {} for a built-in suite)."""
+    return ((_manifest_if_any(run_dir) or {}).get("suite") or {}).get("definitions") or {}
+
+
 def read_manifest(run_dir: Path, require: tuple[str, ...] = ()) -> dict:
     """The manifest of a run folder; ``require``: fields the caller needs (a one-line error if absent)."""
     path = run_dir / "manifest.json"
