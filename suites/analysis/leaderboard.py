@@ -77,7 +77,8 @@ def conditions(rows: pd.DataFrame) -> dict[str, float]:
 
 
 def conditions_text(row) -> str:
-    """"T = 25, Phi = 0.30, pole_length 3": what differs from CartPole-v1 with dense reward, no noise."""
+    """What a setting changes from the task's default MDP with dense reward and no noise, in words
+    (``sparse reward T = 25, pole_length 3``)."""
     from suites.envs.cartpole import PHYSICS
 
     parts = []
@@ -156,7 +157,8 @@ def to_markdown(table: pd.DataFrame) -> str:
                  f"{r['p_rank1']:.2f}", r["seeds"], f"{r.get('env_steps', 0):,}",
                  f"{r.get('wall_time_s', float('nan')):.0f}", r.get("machine", ""), r.get("demonstrations", 0)]
                 for _, r in g.iterrows()]
-        lines += [f"## {setting}", "", f"Conditions: {conditions_text(g.iloc[0])}. Scored by {g['scored_by'].iloc[0]}.", "",
+        lines += [f"## {setting}", "",
+                  f"Conditions: {conditions_text(g.iloc[0])}. Scored by {g['scored_by'].iloc[0]}.", "",
                   markdown_table(["rank", "method", "final (mean)", "95% CI", "IQM", "mean rank", "P(rank 1)", "seeds",
                                   "env steps", "wall time (s)", "machine", "demonstrations"], rows), ""]
     return "\n".join(lines)
