@@ -247,8 +247,9 @@ def group_figure(group: str, settings: list[dict], records: pd.DataFrame, method
             handles[pairs[0][1].detail] = pairs[0][1].handle
         else:
             handles[legend_label(label(methods, method), pairs)] = pairs[0][1].handle
-    rows = -(-len(handles) // 3)
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(3, len(handles)),
+    ncol = min(3 if len(panels) > 1 else 2, len(handles))  # one 8-inch panel holds two columns of long labels
+    rows = -(-len(handles) // ncol)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol,
                fontsize=8, frameon=False, handlelength=3.5)  # long enough to show each dash pattern
     what = "bars" if len(noise) == len(panels) else "shaded" if not noise else "shading and bars"
     fig.suptitle(f"{group}: mean over seeds; {what}: 95% bootstrap CI of the mean (seeds resampled)", fontsize=10)
