@@ -65,6 +65,16 @@ class SwitchPolicy:
         return p.argmax(axis=1), confidence, confidence > self.threshold
 
 
+def make_guide(guide: str, knowledge: KnowledgeModule | None, threshold: float):
+    """The guide a method names (``none``, ``switch`` with its Lambda, ``concat``): one place for the
+    trial that trains with it and the loader that rebuilds a saved policy."""
+    if guide == "switch":
+        return SwitchPolicy(knowledge, threshold)
+    if guide == "concat":
+        return ConcatPolicy(knowledge)
+    return None
+
+
 def knowledge_actions(knowledge: KnowledgeModule, obs: np.ndarray) -> np.ndarray:
     """The knowledge module alone: argmax p per row of obs (N, d) (the 'knowledge only' line of the figures)."""
     return knowledge.batch(obs).argmax(axis=1)

@@ -31,7 +31,7 @@ import pandas as pd
 from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
 from baselines.ppo import PPO, PPOConfig
-from rlbnk.policies import ConcatPolicy, SwitchPolicy, knowledge_actions
+from rlbnk.policies import knowledge_actions, make_guide
 from suites.definition import protocol
 from suites.definition.protocol import EVAL_EPISODES, FINAL_EPISODES
 from suites.definition.plugins import is_plugin
@@ -101,15 +101,6 @@ def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seeds
         "cache_dir": str(cache_dir or Path(run_dir) / "artifacts"),
         "calibrate": calibrate,  # time suites.execution.calibration before and after (the gate's speed check)
     }
-
-
-def _guide(spec: dict, knowledge):
-    guide = spec["method"]["guide"]
-    if guide == "switch":
-        return SwitchPolicy(knowledge, spec["method"]["threshold"])
-    if guide == "concat":
-        return ConcatPolicy(knowledge)
-    return None
 
 
 def obs_scale(spec: dict, task):
@@ -217,7 +208,8 @@ def learner_records(spec: dict, task, knowledge):
     env = training_env(spec, task)
     scale = obs_scale(spec, task)
     if learner in ("ppo", "ppo_finetune"):
-        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds, _guide(spec, knowledge),
+        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds,
+                    make_guide(spec["method"]["guide"], knowledge, spec["method"]["threshold"]),
                     obs_scale=scale)
         if learner == "ppo_finetune":
             agent.load_state_dict(pretrained_states(spec, task))

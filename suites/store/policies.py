@@ -177,16 +177,6 @@ def _knowledge(meta: dict, run_dir: Path, path: Path):
     return load_knowledge(artifact)[0]
 
 
-def _guide(method: dict, knowledge):
-    from rlbnk.policies import ConcatPolicy, SwitchPolicy
-
-    if method["guide"] == "switch":
-        return SwitchPolicy(knowledge, method["threshold"])
-    if method["guide"] == "concat":
-        return ConcatPolicy(knowledge)
-    return None
-
-
 def load_policy(path: Path, run_dir: Path | None = None) -> SavedPolicy:
     """Rebuild the greedy policy of a policy file; its knowledge module is read from ``run_dir``'s
     artifacts (default: the run folder the file is in) and must have the sha256 it was trained with."""
@@ -201,9 +191,11 @@ def load_policy(path: Path, run_dir: Path | None = None) -> SavedPolicy:
     kind = meta["kind"]
     if kind == "ppo":
         from baselines.ppo import PPO, PPOConfig
+        from rlbnk.policies import make_guide
 
         agent = PPO(meta["obs_dim"], meta["n_actions"], PPOConfig(**meta["params"]), [meta["seed"]],
-                    _guide(meta["method"], _knowledge(meta, run_dir, path)), obs_scale=scale)
+                    make_guide(meta["method"]["guide"], _knowledge(meta, run_dir, path), meta["method"]["threshold"]),
+                    obs_scale=scale)
         agent.load_state_dict([{k: arrays[k][()] if arrays[k].ndim == 0 else arrays[k] for k in PPO_STATE}])
         policy = agent.policy(0)
     elif kind == "dqfd":
