@@ -69,6 +69,28 @@ class BCPolicy:
         return np.argmax(self.net(self._inputs(obs)), axis=1)
 
 
+def stacked_act(policies: list[BCPolicy]):
+    """``act_rows(obs)``: row i of obs (S, d) through ``policies[i]``, greedy, as one stacked product per
+    layer instead of S calls (a block's seeds evaluated together). Each row is a (1, d) product with
+    its own policy's weights, the same bits as ``policies[i].act(obs[i])`` (tests/test_bc.py)."""
+    if not policies:
+        raise ValueError("no policies to stack")
+    first = policies[0]
+    scale = None if first.obs_scale is None else first.obs_scale.to_dict()
+    if any((None if p.obs_scale is None else p.obs_scale.to_dict()) != scale for p in policies):
+        raise ValueError("the stacked policies must share one obs_scale (one setting)")
+    layers = [np.stack([p.net.weights[k] for p in policies]) for k in range(len(first.net.weights))]
+
+    def act_rows(obs: np.ndarray) -> np.ndarray:
+        h = first._inputs(obs)[:, None, :]  # (S, 1, d)
+        w1, b1, w2, b2, w3, b3 = layers
+        h = np.tanh(np.matmul(h, w1) + b1[:, None, :])
+        h = np.tanh(np.matmul(h, w2) + b2[:, None, :])
+        return np.argmax((np.matmul(h, w3) + b3[:, None, :])[:, 0], axis=1)
+
+    return act_rows
+
+
 def _evaluate(net: nn.Module, x: torch.Tensor, y: torch.Tensor) -> tuple[float, float]:
     if len(y) == 0:
         return math.nan, math.nan
@@ -108,7 +130,9 @@ def train_bc(demos, n_actions: int, config: BCConfig | None = None, seed: int = 
     x_val, y_val = torch.from_numpy(obs[val_idx]), torch.from_numpy(actions[val_idx])
 
     net = mlp(obs.shape[1], n_actions, cfg.hidden)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    # foreach: the multi-tensor step, the same bits as the per-tensor default on CPU (measured on a
+    # 181-epoch fit) and ~25% less time for a fit of these small tensors
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, foreach=True)
     best_loss, best_epoch, best_state = math.inf, 0, None
     history = []
     since_best = 0

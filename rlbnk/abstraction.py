@@ -29,8 +29,9 @@ CONCEPTS = ("Negative", "Small", "Positive")
 N_CONCEPTS = len(CONCEPTS)
 
 
-def discretize(values: np.ndarray, delta: float) -> np.ndarray:
-    """Concept codes (0 Negative, 1 Small, 2 Positive) of ``values`` for threshold ``delta``."""
+def discretize(values: np.ndarray, delta) -> np.ndarray:
+    """Concept codes (0 Negative, 1 Small, 2 Positive) of ``values`` for threshold ``delta`` (a number,
+    or one per column of ``values``)."""
     values = np.asarray(values, dtype=np.float64)
     return np.where(values >= delta, POSITIVE, np.where(values > -delta, SMALL, NEGATIVE)).astype(np.int64)
 
@@ -182,8 +183,8 @@ class Abstraction:
 
     def codes(self, obs: np.ndarray) -> np.ndarray:
         """Concept codes, (N, k) for a batch of observations (N, d)."""
-        feats = np.atleast_2d(self.features(obs))
-        return np.stack([discretize(feats[:, j], d) for j, d in enumerate(self.thresholds)], axis=1)
+        # every feature in one pass (delta broadcast along the rows): a learner asks at every step
+        return discretize(np.atleast_2d(self.features(obs)), np.asarray(self.thresholds))
 
     def indices(self, obs: np.ndarray) -> np.ndarray:
         """Abstract-state indices of a batch of observations (N, d) -> (N,)."""

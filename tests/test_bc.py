@@ -80,3 +80,21 @@ def test_rejects_bad_input():
         train_bc(SimpleNamespace(obs=np.zeros((4, 2), np.float32), actions=np.array([0, 1, 2, 0])), 2)
     with pytest.raises(ValueError):
         BCConfig(val_fraction=1.0)
+
+
+def test_stacked_act_gives_each_row_its_own_policys_action(cartpole_demos):
+    from baselines.bc import stacked_act
+    from baselines.obs_scale import ObsScale
+
+    policies = [train_bc(cartpole_demos, 2, BCConfig(max_epochs=3), seed=s) for s in range(3)]
+    act_rows = stacked_act(policies)
+    rng = np.random.default_rng(0)
+    obs = np.concatenate([cartpole_demos.obs, rng.normal(scale=0.5, size=(400, 4)).astype(np.float32)])
+    obs = obs[: len(obs) // 3 * 3].reshape(-1, 3, 4)  # (steps, rows, d): row i is policy i's
+    got = np.stack([act_rows(o) for o in obs])
+    want = np.array([[policies[i].act(o[i]) for i in range(3)] for o in obs])
+    assert np.array_equal(got, want)
+    assert len(np.unique(want)) == 2  # both actions occur: the rows were really compared
+    scaled = train_bc(cartpole_demos, 2, BCConfig(max_epochs=1), seed=0, obs_scale=ObsScale(-np.ones(4), np.ones(4)))
+    with pytest.raises(ValueError, match="obs_scale"):
+        stacked_act([policies[0], scaled])

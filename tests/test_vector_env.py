@@ -7,7 +7,7 @@ from baselines.vector_env import EnvList, as_vector
 from suites.definition.registry import load_tasks
 from suites.envs import make_env
 from suites.envs.cartpole import make_cartpole
-from suites.envs.vector import VectorCartPole, VectorSparseReward, make_vector_env
+from suites.envs.vector import ROW_STEP_MAX, VectorCartPole, VectorSparseReward, make_vector_env
 from suites.envs.wrappers import SparseReward
 
 
@@ -40,10 +40,11 @@ def lockstep(venv, singles, seeds, steps, rng, pause=None):
 
 
 @pytest.mark.parametrize("physics", [{}, {"pole_length": 3.0}, {"cart_mass": 10.0}])
-def test_vector_cartpole_equals_gymnasium_row_by_row(physics):
-    seeds = [0, 3, 11]
-    venv = VectorCartPole(3, **physics, max_episode_steps=60)
-    lockstep(venv, [make_cartpole(**physics, max_episode_steps=60) for _ in seeds], seeds, 2000,
+@pytest.mark.parametrize("rows", [3, ROW_STEP_MAX + 4])  # the row-by-row step and the array step
+def test_vector_cartpole_equals_gymnasium_row_by_row(physics, rows):
+    seeds = [0, 3, 11] + list(range(100, 100 + rows - 3))
+    venv = VectorCartPole(rows, **physics, max_episode_steps=60)
+    lockstep(venv, [make_cartpole(**physics, max_episode_steps=60) for _ in seeds], seeds, 2000 if rows == 3 else 400,
              np.random.default_rng(0), pause=[1])
 
 

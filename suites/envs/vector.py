@@ -58,6 +58,8 @@ class VectorCartPole:
         return self.state.astype(np.float32)
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None):
+        if self.num_envs <= ROW_STEP_MAX:
+            return self._step_rows(actions, active)
         # gymnasium's expressions in gymnasium's order, so every row's float64 state is bit-identical
         x, x_dot, theta, theta_dot = self.state.T
         force = self._force[actions]
@@ -83,8 +85,40 @@ class VectorCartPole:
         reward = active.astype(np.float64)
         return self.state.astype(np.float32), reward, terminated, truncated, reward.copy()
 
+    def _step_rows(self, actions: np.ndarray, active: np.ndarray | None):
+        """``step`` for a few rows: the same expressions on each row's Python floats (IEEE double, as
+        numpy's elementwise loops; cos and sin still numpy's, one call for all rows, as gymnasium's),
+        instead of ~40 array calls whose fixed cost dominates at a block's handful of rows."""
+        n = self.num_envs
+        act = self._all if active is None else np.asarray(active, dtype=bool)
+        cos, sin = np.cos(self.state[:, 2]).tolist(), np.sin(self.state[:, 2]).tolist()
+        rows, moved = self.state.tolist(), act.tolist()
+        forces = self._force[actions].tolist()
+        pml, total, tau, g = self.polemass_length, self.total_mass, self.tau, self.gravity
+        terminated = [False] * n
+        for i in range(n):
+            if not moved[i]:
+                continue
+            x, x_dot, theta, theta_dot = rows[i]
+            costheta, sintheta = cos[i], sin[i]
+            temp = (forces[i] + pml * (theta_dot * theta_dot) * sintheta) / total
+            thetaacc = (g * sintheta - costheta * temp) / (
+                self.length * (4.0 / 3.0 - self.masspole * (costheta * costheta) / total))
+            xacc = temp - pml * thetaacc * costheta / total
+            new = [x + tau * x_dot, x_dot + tau * xacc, theta + tau * theta_dot, theta_dot + tau * thetaacc]
+            rows[i] = new
+            terminated[i] = abs(new[0]) > self.x_threshold or abs(new[2]) > self.theta_threshold_radians
+        self.state = np.array(rows)
+        self.steps += act
+        truncated = act & (self.steps >= self.max_episode_steps)  # as TimeLimit: may come with terminated
+        reward = act.astype(np.float64)
+        return self.state.astype(np.float32), reward, np.array(terminated), truncated, reward.copy()
+
     def close(self) -> None:
         pass
+
+
+ROW_STEP_MAX = 16  # up to this many rows VectorCartPole steps row by row: faster at 1-16 rows, measured
 
 
 class VectorSparseReward:

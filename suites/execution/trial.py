@@ -227,12 +227,12 @@ def learner_records(spec: dict, task, knowledge):
     eval_seeds = [EVAL_SEED_OFFSET + seed for seed in seeds]
     episodes = method["eval_episodes"]
     if learner == "bc":
-        from baselines.bc import train_bc
+        from baselines.bc import stacked_act, train_bc
 
         demos = demo_files.load(spec["demos_path"])
         policies = [train_bc(demos, task.n_actions, config_class("bc")(**spec["params"]), seed, obs_scale=scale)
                     for seed in seeds]
-        return "eval", episodes, evaluate(_Rows(policies), env, episodes, eval_seeds), policies.__getitem__
+        return "eval", episodes, evaluate(stacked_act(policies), env, episodes, eval_seeds), policies.__getitem__
     if learner == "expert":  # the demonstrator itself, its random actions included
         policy, _ = load_expert(task.env, spec["setting"].get("expert") or task.expert)
         epsilon = spec["setting"].get("expert_epsilon", 0.0)
