@@ -98,6 +98,9 @@ class Guide(Protocol):
 
     def advise_batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None: ...
 
+    # optional: seed i's guide for a batch of its own observations (one knowledge module per seed)
+    def for_seed(self, i: int) -> "Guide": ...
+
 
 # ----------------------------------------------------------------- stacked networks
 class ActorCritic(nn.Module):
@@ -269,12 +272,16 @@ class PPO:
     def inputs(self, obs: np.ndarray) -> np.ndarray:
         """The networks' inputs for raw observations (S, d) (or (N, d)): the guide's augmentation, if
         any, of the observations scaled by ``obs_scale``, if any (the guide's part from the raw ones)."""
+        return self.inputs_with(self.guide, obs)
+
+    def inputs_with(self, guide: Guide | None, obs: np.ndarray) -> np.ndarray:
+        """:meth:`inputs` through ``guide`` (a seed's own, for a batch of that seed's observations)."""
         if self.obs_scale is None:
-            x = self.guide.augment_batch(obs) if self.guide is not None else obs
+            x = guide.augment_batch(obs) if guide is not None else obs
             return np.asarray(x, dtype=np.float32)
         x = self.obs_scale(obs)
-        if self.guide is not None:
-            x = np.concatenate([x, self.guide.extra_batch(obs)], axis=1)
+        if guide is not None:
+            x = np.concatenate([x, guide.extra_batch(obs)], axis=1)
         return np.asarray(x, dtype=np.float32)
 
     def logits(self, x: np.ndarray) -> np.ndarray:
@@ -498,6 +505,8 @@ class GreedyPolicy:
     def __init__(self, agent: PPO, i: int):
         self.agent, self.i = agent, i
         self._params = agent.layout.views(agent.theta[i: i + 1])  # views of the live row: updates show
+        # for batches of this seed's own states (a guide without for_seed serves every seed alike)
+        self.guide = agent.guide.for_seed(i) if hasattr(agent.guide, "for_seed") else agent.guide
 
     @property
     def actor(self) -> NumpyMLP:
@@ -509,8 +518,8 @@ class GreedyPolicy:
         report how often the knowledge module acted."""
         agent = self.agent
         obs = np.asarray(obs)
-        actions = np.argmax(stacked_forward(self._params, "a", agent.inputs(obs)[None])[0], axis=1)
-        advice = agent.guide.advise_batch(obs) if agent.guide is not None else None
+        actions = np.argmax(stacked_forward(self._params, "a", agent.inputs_with(self.guide, obs)[None])[0], axis=1)
+        advice = self.guide.advise_batch(obs) if self.guide is not None else None
         if advice is None:
             return actions, np.zeros(len(actions), dtype=bool)
         return np.where(advice[2], advice[0], actions), np.asarray(advice[2], dtype=bool)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlbnk.abstraction import CONCEPTS, N_CONCEPTS, Abstraction
+from rlbnk.abstraction import CONCEPTS, N_CONCEPTS, Abstraction, discretize
 
 ACTION_NODE = "action"
 ESTIMATORS = ("mle", "bdeu")
@@ -103,6 +103,10 @@ class KnowledgeModule:
         """p for a batch of observations (N, d) -> (N, |A|)."""
         return self.table[self.abstraction.indices(obs)]
 
+    def for_seed(self, i: int) -> "KnowledgeModule":
+        """The module seed i of a block uses: this one (every seed shares it)."""
+        return self
+
     def coverage(self, obs: np.ndarray, threshold: float) -> float:
         """Share of the observations (N, d) where max(p) > threshold (where RLBNK-switch lets K act)."""
         return float((self.batch(obs).max(axis=1) > threshold).mean())
@@ -152,3 +156,43 @@ class KnowledgeModule:
     @classmethod
     def load(cls, path: str | Path) -> "KnowledgeModule":
         return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+class SeedKnowledge:
+    """One knowledge module per seed of a block (``demos = "per_seed"``: each seed abstracted and fitted
+    its own demonstrations), read like one module on batches with one row per seed: row i of
+    ``batch(obs)`` is ``modules[i].batch(obs[i:i+1])``, bit for bit (the same comparisons and table
+    rows, all rows in one pass). ``for_seed(i)`` is seed i's own module, for any other batch (its
+    greedy evaluations)."""
+
+    def __init__(self, modules: list[KnowledgeModule]):
+        if not modules:
+            raise ValueError("SeedKnowledge needs at least one module")
+        first = modules[0].abstraction
+        for m in modules:
+            ab = m.abstraction
+            same_map = (ab.projection is None) == (first.projection is None) and (
+                ab.projection is None or (np.array_equal(ab.projection, first.projection)
+                                          and np.array_equal(ab.offset, first.offset)))
+            if ab.names != first.names or not same_map or m.n_actions != modules[0].n_actions:
+                raise ValueError("the seeds' knowledge modules must abstract the same features of one task")
+        self.modules = list(modules)
+        self._thresholds = np.array([m.abstraction.thresholds for m in modules], dtype=np.float64)  # (S, k)
+        self._weights = np.asarray(first._weights, dtype=np.int64)
+        self._tables = np.stack([m.table for m in modules])  # (S, 3^k, |A|)
+        self._rows = np.arange(len(modules))
+
+    @property
+    def n_actions(self) -> int:
+        return self.modules[0].n_actions
+
+    def for_seed(self, i: int) -> KnowledgeModule:
+        return self.modules[i]
+
+    def batch(self, obs: np.ndarray) -> np.ndarray:
+        """p for one observation per seed, (S, d) -> (S, |A|)."""
+        obs = np.asarray(obs)
+        if len(obs) != len(self.modules):
+            raise ValueError(f"{len(obs)} observations for {len(self.modules)} seeds' modules (one row per seed)")
+        feats = np.atleast_2d(self.modules[0].abstraction.features(obs))
+        return self._tables[self._rows, discretize(feats, self._thresholds) @ self._weights]

@@ -9,7 +9,9 @@ seam the PPO learner in ``baselines.ppo`` calls):
 - ``advise_batch(obs)``: the actions that override the refine module, their confidence and where they
   do, or None. RLBNK-switch (eq. 19) lets the knowledge module act with argmax(p) when max(p) > threshold.
 
-Rows never mix: row i's answer depends on row i only.
+Rows never mix: row i's answer depends on row i only. With one knowledge module per seed
+(``rlbnk.knowledge.SeedKnowledge``) a training batch has one row per seed, and ``for_seed(i)`` is the
+guide of seed i alone, for its greedy evaluations.
 
 The knowledge module is fixed: neither guide has trainable parameters.
 """
@@ -38,6 +40,11 @@ class ConcatPolicy:
     def advise_batch(self, obs: np.ndarray) -> None:
         return None
 
+    def for_seed(self, i: int) -> "ConcatPolicy":
+        """The guide of seed i alone (its own knowledge module when each seed has one)."""
+        k = self.knowledge.for_seed(i)
+        return self if k is self.knowledge else ConcatPolicy(k)
+
 
 class SwitchPolicy:
     """RLBNK-switch: the knowledge module acts where it is confident, the refine module elsewhere."""
@@ -63,6 +70,11 @@ class SwitchPolicy:
         p = self.knowledge.batch(obs)
         confidence = p.max(axis=1)
         return p.argmax(axis=1), confidence, confidence > self.threshold
+
+    def for_seed(self, i: int) -> "SwitchPolicy":
+        """The guide of seed i alone (its own knowledge module when each seed has one)."""
+        k = self.knowledge.for_seed(i)
+        return self if k is self.knowledge else SwitchPolicy(k, self.threshold)
 
 
 def make_guide(guide: str, knowledge: KnowledgeModule | None, threshold: float):

@@ -69,12 +69,13 @@ def test_setting_lambda_and_thresholds_reach_the_methods_that_use_them(tmp_path)
     assert by["ppo"] == shipped["ppo"] and by["bc"] == shipped["bc"]  # no knowledge: unchanged
 
 
-def test_per_seed_demonstrations_run_one_seed_per_block(tmp_path):
-    s = suite(tmp_path, 'demos = "per_seed"')
-    groups = blocks(plan(s).trials, cpus=2)
+def test_per_seed_demonstrations_share_blocks_except_dqfds(tmp_path):
+    s = suite(tmp_path, 'demos = "per_seed"', methods='["ppo", "rlbnk_switch", "rlbnk_concat", "bc", "knowledge", "dqfd"]')
+    groups = blocks(plan(s).trials, cpus=1)
     sizes = {g[0].method.name: {len(x) for x in groups if x[0].method.name == g[0].method.name} for g in groups}
-    assert sizes["rlbnk_switch"] == sizes["bc"] == {1}
-    assert sizes["ppo"] != {1}  # PPO sees no demonstrations: its seeds still train together
+    # one knowledge module or BC policy per seed inside a block (rlbnk.knowledge.SeedKnowledge)
+    assert sizes["rlbnk_switch"] == sizes["rlbnk_concat"] == sizes["bc"] == sizes["knowledge"] == sizes["ppo"] == {3}
+    assert sizes["dqfd"] == {1}  # its replay holds one demonstration set
 
 
 def test_demonstration_seeds_are_apart_from_the_shared_one():

@@ -210,3 +210,57 @@ def test_a_seeds_records_do_not_depend_on_its_block(suite, setting, method, para
         assert checkpoints.empty
     for other in frames[1:]:
         pd.testing.assert_frame_equal(other[keep], frames[0][keep], check_exact=True)
+
+
+PER_SEED_SUITE = """
+description = "each seed its own demonstrations"
+seeds = 10
+[[settings]]
+name = "own"
+task = "cartpole"
+episodes = 12
+demos = "per_seed"
+demo_pairs = 300
+methods = ["rlbnk_switch", "rlbnk_concat", "bc", "knowledge"]
+[smoke]
+seeds = 10
+episodes = 12
+params = { update_timestep = 200 }
+"""
+
+
+@pytest.fixture(scope="module")
+def per_seed_plan(tmp_path_factory):
+    import textwrap
+
+    folder = tmp_path_factory.mktemp("own")
+    (folder / "own.toml").write_text(textwrap.dedent(PER_SEED_SUITE))
+    return plan(load_suite("own", folder / "own.toml"), smoke=True)
+
+
+@pytest.mark.parametrize("method", ["rlbnk_switch", "rlbnk_concat", "bc", "knowledge"])
+def test_a_seeds_own_demonstrations_give_the_same_records_in_any_block(per_seed_plan, method, tmp_path, monkeypatch):
+    """demos = "per_seed": seed 3 alone, in {0, 1, 2, 3} and in {3, 7, 8, 9}, each seed of the block with
+    its own demonstrations and knowledge module (or BC policy): byte-identical records (wall time aside)."""
+    from suites.execution.runner import trial_specs
+    from suites.store.knowledge import load_knowledge
+
+    monkeypatch.setattr(protocol, "EVAL_EVERY", 5)
+    by_seed = {t.seed: t for t in per_seed_plan.trials if t.method.name == method}
+    frames, knowledge = [], {}
+    for name, seeds in (("alone", [3]), ("low", [0, 1, 2, 3]), ("high", [3, 7, 8, 9])):
+        run_dir = tmp_path / name
+        spec = trial_specs(per_seed_plan, [[by_seed[s] for s in seeds]], run_dir, run_dir / "cache", False,
+                           log=lambda *_: None)[0]
+        assert spec["seeds"] == seeds and spec["demos_path"] is None and set(spec["seed_artifacts"]) == set(map(str, seeds))
+        if method != "bc":
+            for s in seeds:
+                knowledge[s] = load_knowledge(results.artifact_path(spec, s, "knowledge"))[0].abstraction.thresholds
+        run_trial(spec)
+        frames.append(pd.read_parquet(seed_file(run_dir, spec, 3)))
+    if method != "bc":  # the seeds' modules really differ, so a mixed-up row would show
+        assert len({tuple(t) for t in knowledge.values()}) > 1
+    keep = [c for c in results.COLUMNS if c not in results.WALL_TIME_COLUMNS]
+    assert len(frames[0]) > 0 and (frames[0]["seed"] == 3).all()
+    for other in frames[1:]:
+        pd.testing.assert_frame_equal(other[keep], frames[0][keep], check_exact=True)

@@ -263,6 +263,13 @@ class Method:
         """Whether a block may hold several seeds (a plug-in trains one seed per trial)."""
         return not self.is_plugin
 
+    @property
+    def batches_own_demos(self) -> bool:
+        """Whether seeds that each draw their own demonstrations (``demos = "per_seed"``) may share a
+        block: a PPO learner's guide (``rlbnk.knowledge.SeedKnowledge``), BC and the knowledge module
+        alone keep one module or policy per seed; DQfD's replay holds one demonstration set per block."""
+        return self.batches_seeds and self.learner in ("ppo", "ppo_finetune", "bc", "knowledge")
+
 
 def config_class(learner: str):
     """The config dataclass of a learner (imported on demand: DQfD and BC pull in more code)."""

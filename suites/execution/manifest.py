@@ -72,7 +72,7 @@ class Manifest:
                 continue
             entry = {"method": spec["method"], "setting": spec["setting"], "seed": t.seed,
                      "episodes": spec["episodes"], "params": spec["params"],
-                     "knowledge": Path(spec["knowledge_path"]).name if spec["knowledge_path"] else None,
+                     "knowledge": Path(k).name if (k := runs.artifact_path(spec, t.seed, "knowledge")) else None,
                      "block": spec["trial_id"]} if spec else {"method": t.method.name, "seed": t.seed}
             trials[t.id] = entry
         self.data["trials"] = trials

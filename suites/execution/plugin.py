@@ -23,6 +23,7 @@ from suites.definition import plugins
 from suites.envs import make_env
 from suites.envs.wrappers import SparseReward, sparsify
 from suites.store import demos as demo_files
+from suites.store.runs import artifact_path
 
 RECORD_FIELDS = tuple(f.name for f in fields(EpisodeRecord))
 OPTIONAL_FIELDS = ("knowledge_share", "wall_time")  # 0.0 and the suite's clock when a dict leaves them out
@@ -126,7 +127,7 @@ def checked_records(items: Iterable, episodes: int, learner: str) -> Iterator[tu
 
 def plugin_demos(spec: dict):
     """The demonstrations, their rewards the ones the agent sees (sparse under sparse reward, as DQfD's)."""
-    demos = demo_files.load(spec["demos_path"])
+    demos = demo_files.load(artifact_path(spec, spec["seeds"][0], "demos"))  # a plug-in's block: one seed
     setting = spec["setting"]
     if setting["sparse_T"]:
         demos.rewards = sparsify(demos.rewards, demos.terminated | demos.truncated, setting["sparse_T"],

@@ -121,8 +121,8 @@ def blocks(trials, cpus: int, seeds_per_trial: int | None = None) -> list[list[P
     size = seeds_per_trial or block_size(len(groups), n_seeds, cpus)
     out = []
     for group in groups.values():
-        # each seed has its own knowledge module (a block shares one guide), or a plug-in trains one seed
-        if own_artifacts(group[0]) or not group[0].method.batches_seeds:
+        # a plug-in trains one seed; DQfD's replay holds one demonstration set (Method.batches_own_demos)
+        if not group[0].method.batches_seeds or (own_artifacts(group[0]) and not group[0].method.batches_own_demos):
             out += [[t] for t in group]
             continue
         n_blocks = math.ceil(len(group) / size)
@@ -338,9 +338,11 @@ def trial_specs(the_plan: Plan, todo: list[list[PlannedTrial]], run_dir: Path, c
     specs = []
     for group in todo:
         t = group[0]
+        own = {g.seed: artifacts[artifact_key(g)] for g in group} if own_artifacts(t) else None
         spec = make_spec(run_dir, the_plan.suite.name, t.setting, t.method, [g.seed for g in group], t.episodes,
-                         t.params, *artifacts[artifact_key(t)],
-                         noise_rollouts=t.setting.noise_rollouts, cache_dir=cache, calibrate=calibrate)
+                         t.params, *(artifacts[artifact_key(t)] if own is None else (None, None)),
+                         noise_rollouts=t.setting.noise_rollouts, cache_dir=cache, calibrate=calibrate,
+                         seed_artifacts=own)
         spec["estimate_s"] = estimate_seconds(group)
         if the_plan.suite.definitions:  # the user's tables, as data: the worker's load_tasks sees them
             spec["definitions"] = the_plan.suite.definitions

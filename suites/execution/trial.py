@@ -31,6 +31,7 @@ import pandas as pd
 from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
 from baselines.ppo import PPO, PPOConfig
+from rlbnk.knowledge import SeedKnowledge
 from rlbnk.policies import knowledge_actions, make_guide
 from suites.definition import protocol
 from suites.definition.protocol import EVAL_EPISODES, FINAL_EPISODES
@@ -44,7 +45,7 @@ from suites.experts import load_expert
 from suites.store import demos as demo_files
 from suites.store import policies, runs
 from suites.store.knowledge import load_knowledge
-from suites.store.runs import trial_id
+from suites.store.runs import artifact_path, trial_id
 
 # Environment seeds. Training resets seed s's environment with s, the demonstrations were collected
 # from seed 0 (suites.execution.artifacts.DEMO_SEED), and every evaluation has seeds of its own:
@@ -76,10 +77,17 @@ def block_id(setting: str, method: str, seeds: list[int]) -> str:
 
 def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seeds: list[int], episodes: int,
               params: dict, demos_path: Path | None, knowledge_path: Path | None,
-              noise_rollouts: int | None = None, cache_dir: Path | None = None, calibrate: bool = False) -> dict:
+              noise_rollouts: int | None = None, cache_dir: Path | None = None, calibrate: bool = False,
+              seed_artifacts: dict | None = None) -> dict:
     """Everything a worker needs for one block of seeds, as plain data (it crosses process and
-    machine boundaries)."""
+    machine boundaries). ``seed_artifacts``: {seed: (demos path, knowledge path)} when each seed has
+    its own (``demos = "per_seed"``), instead of the block's shared ``demos_path`` and
+    ``knowledge_path``; read either through ``runs.artifact_path``."""
     seeds = sorted(int(s) for s in seeds)
+    own = {str(int(seed)): {"demos": None if d is None else str(d), "knowledge": None if k is None else str(k)}
+           for seed, (d, k) in (seed_artifacts or {}).items()}
+    if own and set(own) != {str(s) for s in seeds}:
+        raise ValueError("seed_artifacts must name every seed of the block")
     return {
         "trial_id": block_id(setting.name, method.name, seeds),
         "members": {str(seed): trial_id(setting.name, method.name, seed) for seed in seeds},
@@ -98,6 +106,7 @@ def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seeds
         "params": params,
         "demos_path": None if demos_path is None else str(demos_path),
         "knowledge_path": None if knowledge_path is None else str(knowledge_path),
+        **({"seed_artifacts": own} if own else {}),
         "cache_dir": str(cache_dir or Path(run_dir) / "artifacts"),
         "calibrate": calibrate,  # time suites.execution.calibration before and after (the gate's speed check)
     }
@@ -194,6 +203,18 @@ class _Rows:
         return np.array([int(policy(o)) for policy, o in zip(self.policies, obs)])
 
 
+def block_knowledge(spec: dict):
+    """The block's knowledge module (None if its method has none); with one per seed a
+    :class:`rlbnk.knowledge.SeedKnowledge` of them, in the block's seed order."""
+    paths = [artifact_path(spec, seed, "knowledge") for seed in spec["seeds"]]
+    if paths[0] is None:
+        return None
+    if not spec.get("seed_artifacts"):
+        return load_knowledge(paths[0])[0]
+    modules = [load_knowledge(path)[0] for path in paths]
+    return modules[0] if len(modules) == 1 else SeedKnowledge(modules)
+
+
 def learner_records(spec: dict, task, knowledge):
     """(phase, episodes per seed, iterator of (seed index, EpisodeRecord), policy_of(i) or None).
 
@@ -217,7 +238,9 @@ def learner_records(spec: dict, task, knowledge):
     if learner == "dqfd":
         from baselines.dqfd import DQfD
 
-        demos = demo_files.load(spec["demos_path"])
+        if len({artifact_path(spec, seed, "demos") for seed in seeds}) != 1:
+            raise ValueError("a DQfD block replays one demonstration set: seeds with their own run one per block")
+        demos = demo_files.load(artifact_path(spec, seeds[0], "demos"))
         if spec["setting"]["sparse_T"]:  # replayed demonstrations carry the reward the agent would see
             demos.rewards = sparsify(demos.rewards, demos.terminated | demos.truncated, spec["setting"]["sparse_T"],
                                      spec["setting"]["sparse_flush"]).astype(np.float32)
@@ -229,8 +252,8 @@ def learner_records(spec: dict, task, knowledge):
     if learner == "bc":
         from baselines.bc import stacked_act, train_bc
 
-        demos = demo_files.load(spec["demos_path"])
-        policies = [train_bc(demos, task.n_actions, config_class("bc")(**spec["params"]), seed, obs_scale=scale)
+        policies = [train_bc(demo_files.load(artifact_path(spec, seed, "demos")), task.n_actions,
+                             config_class("bc")(**spec["params"]), seed, obs_scale=scale)
                     for seed in seeds]
         return "eval", episodes, evaluate(stacked_act(policies), env, episodes, eval_seeds), policies.__getitem__
     if learner == "expert":  # the demonstrator itself, its random actions included
@@ -318,7 +341,7 @@ def run_trial(spec: dict) -> dict:
     written: dict[int, pd.DataFrame] = {}
     try:
         task = load_tasks(definitions=spec.get("definitions"))[spec["setting"]["task"]]  # a suite file's own tasks too
-        knowledge = load_knowledge(spec["knowledge_path"])[0] if spec["knowledge_path"] else None
+        knowledge = block_knowledge(spec)
         phase, episodes, records, policy_of = learner_records(spec, task, knowledge)
         learns = phase == "train"
         evaluated = set(protocol.checkpoints(episodes)) if learns else set()

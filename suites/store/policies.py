@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from suites.store.knowledge import load_knowledge
+from suites.store.runs import artifact_path
 from suites.store.runs import RunDirError, atomic_write_bytes, definitions_of
 
 POLICY_FORMAT = 1
@@ -90,8 +91,8 @@ def save_policy(run_dir: Path, trial_id: str, spec: dict, seed: int, policy, eva
     if kind is None:
         return None
     knowledge = None
-    if spec.get("knowledge_path"):
-        path = Path(spec["knowledge_path"])
+    if artifact_path(spec, seed, "knowledge"):
+        path = Path(artifact_path(spec, seed, "knowledge"))
         knowledge = {"file": path.name, "sha256": _sha256(path)}
     scale = facts.pop("obs_scale")
     meta = {

@@ -40,6 +40,14 @@ WALL_TIME_COLUMNS = ["wall_time"]  # the only fields allowed to differ between t
 RUN_FORMAT = 1  # bumped when the run folder's layout or the manifest's fields change
 
 
+def artifact_path(spec: dict, seed: int, kind: str) -> str | None:
+    """Seed ``seed``'s demonstrations (``kind = "demos"``) or knowledge module (``"knowledge"``) in a
+    block's trial spec (``suites.execution.trial.make_spec``): its own where each seed has its own
+    (``seed_artifacts``), else the block's shared one (or None)."""
+    own = spec.get("seed_artifacts")
+    return own[str(seed)][kind] if own else spec.get(f"{kind}_path")
+
+
 def trial_id(setting: str, method: str, seed: int) -> str:
     """The name of one trial's files in ``trials/``."""
     return f"{setting}__{method}__seed{seed}"
