@@ -31,8 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from suites.store.knowledge import load_knowledge
-from suites.store.runs import artifact_path
-from suites.store.runs import RunDirError, atomic_write_bytes, definitions_of
+from suites.store.runs import RunDirError, artifact_path, atomic_write_bytes, definitions_of
 
 POLICY_FORMAT = 1
 FOLDER = "policies"
@@ -91,8 +90,8 @@ def save_policy(run_dir: Path, trial_id: str, spec: dict, seed: int, policy, eva
     if kind is None:
         return None
     knowledge = None
-    if artifact_path(spec, seed, "knowledge"):
-        path = Path(artifact_path(spec, seed, "knowledge"))
+    if own := artifact_path(spec, seed, "knowledge"):
+        path = Path(own)
         knowledge = {"file": path.name, "sha256": _sha256(path)}
     scale = facts.pop("obs_scale")
     meta = {
