@@ -67,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "ending in .toml (tasks.toml and methods.toml in its folder add or override tasks and methods)")
     run.add_argument("--seeds", type=_seeds, help="number of seeds (0..N-1), or 'auto': rounds of seeds, added "
                      "only where claims are undecided (alpha spending); default: the suite's")
-    run.add_argument("--max-seeds", type=_at_least_two, default=30, help="--seeds auto: the cap (default 30)")
+    run.add_argument("--max-seeds", type=_at_least_two, help="--seeds auto: the cap (default 30); with --resume "
+                     "of an adaptive run, a higher cap raises that run's")
     run.add_argument("--round-seeds", type=_at_least_two, default=5,
                      help="--seeds auto: seeds per round (default 5)")
     run.add_argument("--spending", choices=["pocock", "obrien-fleming"], default="pocock",
@@ -218,10 +219,12 @@ def _run(args, suite) -> int:
         seeds, episodes, smoke = seeds or before["seeds"], episodes or before["episodes"], smoke or before["smoke"]
         adaptive = before.get("adaptive")  # None for a fixed run, which --seeds auto continues as its first round
     if seeds == "auto":
-        from suites.execution.adaptive import check_options, run_adaptive
+        from suites.execution.adaptive import DEFAULT_MAX_SEEDS, check_options, run_adaptive
 
-        adaptive = adaptive or {"round_seeds": args.round_seeds, "max_seeds": args.max_seeds,
+        adaptive = adaptive or {"round_seeds": args.round_seeds, "max_seeds": DEFAULT_MAX_SEEDS,
                                 "spending": args.spending}
+        if args.max_seeds is not None:  # a resumed adaptive run's cap can be raised (run_adaptive refuses lower)
+            adaptive = {**adaptive, "max_seeds": args.max_seeds}
         planned = check_options(adaptive["round_seeds"], adaptive["max_seeds"], adaptive["spending"])
         if args.dry_run:
             print(f"--seeds auto: rounds at {planned} seeds ({adaptive['spending']} alpha spending); the first "

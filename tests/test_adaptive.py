@@ -150,3 +150,23 @@ def test_a_finished_fixed_run_continues_as_the_first_round(tmp_path, monkeypatch
     assert runs.finished_trials(tmp_path / "fixed") == runs.finished_trials(tmp_path / "auto" / "run")
     manifest = runs.read_manifest(tmp_path / "fixed")
     assert manifest["plan"]["seeds"] == "auto" and manifest["continued_from_fixed_seeds"] == 3
+
+
+def test_a_raised_cap_gives_the_run_planned_with_it_and_a_lower_one_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setattr(adaptive, "execute", FakeExecutor())
+    run(tmp_path / "planned", max_seeds=9)  # the run planned with the higher cap from the start
+    monkeypatch.setattr(adaptive, "execute", FakeExecutor())
+    run(tmp_path / "raised", max_seeds=6)
+    small = runs.finished_trials(tmp_path / "raised" / "run")
+    assert small < runs.finished_trials(tmp_path / "planned" / "run")  # stricter looks: a superset of arms
+    with pytest.raises(RunError, match="not lowered"):
+        run(tmp_path / "raised", max_seeds=4, resume=True)
+    topping = FakeExecutor()
+    monkeypatch.setattr(adaptive, "execute", topping)
+    run(tmp_path / "raised", max_seeds=9, resume=True)
+    assert runs.finished_trials(tmp_path / "raised" / "run") == runs.finished_trials(tmp_path / "planned" / "run")
+    planned, raised = (runs.read_manifest(tmp_path / d / "run") for d in ("planned", "raised"))
+    assert raised["adaptive"] == planned["adaptive"] and raised["plan"] == planned["plan"]
+    assert raised["cap_raised"] == [{"from": 6, "to": 9, "looks_before": [3, 6]}]
+    with pytest.raises(RunError, match="only its --max-seeds"):
+        run(tmp_path / "raised", max_seeds=12, spending="obrien-fleming", resume=True)

@@ -167,6 +167,9 @@ def claims_lines(results: list, manifest: dict) -> list[str]:
         how += (f" Seeds were added adaptively: looks at {adaptive['looks']} seeds, {adaptive['spending']} alpha "
                 f"spending (Lan-DeMets), {len(rounds)} round(s) run; a claim's verdict is the one of the look that "
                 "decided it.")
+        for raised in manifest.get("cap_raised") or []:
+            how += (f" The cap was raised on resume from {raised['from']} to {raised['to']} seeds: every look is "
+                    "replayed at the raised plan's (stricter) boundaries, as if it had been planned from the start.")
     return ["## Claims", "", how, "",
             f"{len(ran)} of {len(results)} claims are covered by this run: {counts}.", "",
             verdict_markdown(ran, adaptive=bool(adaptive)) if ran else "(no claim is covered by this run)", ""]

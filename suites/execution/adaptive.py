@@ -10,6 +10,13 @@ when every claim is decided or the cap is reached.
 All rounds write one run folder; each round is a resumed run of the same plan, so an interrupted
 adaptive run resumes with ``--resume`` like any other: finished seeds are kept, and the replay of
 the looks finds the round it was in.
+
+A finished adaptive run's cap can be raised on resume (``--resume RUN --max-seeds 30``), never
+lowered. Raising it makes every look stricter (each look spends less alpha, and Holm's rejections
+shrink with alpha and with a larger family), so each round of the old plan ran a subset of the arms
+the raised plan runs: the raised run tops them up and replays every look at the raised plan's
+boundaries. Its verdicts are the ones a run planned with the raised cap from the start gives; they
+replace the old plan's (reporting whichever of the two one prefers would inflate the error rate).
 """
 
 from __future__ import annotations
@@ -96,8 +103,10 @@ def run_adaptive(suite: Suite, run_dir: Path, *, round_seeds: int = DEFAULT_ROUN
                        "--seeds auto has nothing to decide; give a number of seeds")
     adaptive = {"round_seeds": round_seeds, "max_seeds": max_seeds, "spending": spending, "looks": planned}
     if resume:
-        _continue_fixed_run(run_dir, dataclasses.replace(plan(suite, seeds=planned[0], episodes=episodes, smoke=smoke),
-                                                         adaptive=adaptive))
+        first_round = dataclasses.replace(plan(suite, seeds=planned[0], episodes=episodes, smoke=smoke),
+                                          adaptive=adaptive)
+        _continue_fixed_run(run_dir, first_round)
+        _raise_cap(run_dir, first_round)
     wanted = {(s.name, m) for s in suite.settings for m in s.methods}  # the first round runs everything
     failed: list[str] = []
     for k, n in enumerate(planned):
@@ -136,6 +145,28 @@ def _continue_fixed_run(run_dir: Path, first_round) -> None:
                        f"first round of this adaptive run only if made with {fixed} (--round-seeds = its seeds)")
     manifest["plan"] = key
     manifest["continued_from_fixed_seeds"] = before["seeds"]
+    runs.write_manifest(run_dir, manifest)
+
+
+def _raise_cap(run_dir: Path, first_round) -> None:
+    """An adaptive run resumed with a higher ``--max-seeds`` goes on under the raised plan (see the
+    module's docstring for why that keeps the error rate); a lower one is refused."""
+    manifest = runs.read_manifest(run_dir)
+    before, key = manifest.get("plan") or {}, first_round.key()
+    old, new = before.get("adaptive") or {}, key["adaptive"]
+    if before.get("seeds") != "auto" or old == new:
+        return
+    same = {k: v for k, v in before.items() if k != "adaptive"} == {k: v for k, v in key.items() if k != "adaptive"}
+    if not same or any(old.get(k) != new[k] for k in ("round_seeds", "spending")):
+        raise RunError(f"--resume {run_dir}: that run was made with {before}; only its --max-seeds can change "
+                       f"on resume, not {key}")
+    if new["max_seeds"] < old["max_seeds"]:
+        raise RunError(f"--resume {run_dir} --max-seeds {new['max_seeds']}: that run's cap is {old['max_seeds']}; a "
+                       "cap can be raised on resume, not lowered (its looks were taken at the higher cap's stricter "
+                       "boundaries)")
+    manifest["plan"] = key
+    manifest.setdefault("cap_raised", []).append({"from": old["max_seeds"], "to": new["max_seeds"],
+                                                  "looks_before": old["looks"]})
     runs.write_manifest(run_dir, manifest)
 
 
