@@ -163,7 +163,9 @@ def test_a_raised_cap_gives_the_run_planned_with_it_and_a_lower_one_is_refused(t
         run(tmp_path / "raised", max_seeds=4, resume=True)
     topping = FakeExecutor()
     monkeypatch.setattr(adaptive, "execute", topping)
-    run(tmp_path / "raised", max_seeds=9, resume=True)
+    lines = []
+    run(tmp_path / "raised", max_seeds=9, resume=True, log=lines.append)
+    assert [line.split(":")[1] for line in lines if ": look" in line][:2] == [" look 1 of 3", " look 2 of 3"]
     assert runs.finished_trials(tmp_path / "raised" / "run") == runs.finished_trials(tmp_path / "planned" / "run")
     planned, raised = (runs.read_manifest(tmp_path / d / "run") for d in ("planned", "raised"))
     assert raised["adaptive"] == planned["adaptive"] and raised["plan"] == planned["plan"]

@@ -74,11 +74,14 @@ def settings_table(suite: Suite) -> list[dict]:
     return [dataclasses.asdict(s) for s in suite.settings]
 
 
-def replay(run_dir: Path, suite: Suite, claims: list[Claim], planned: list[int], rule: str):
-    """(claim results, looks completed) of the run folder's records so far (every finished seed's)."""
+def replay(run_dir: Path, suite: Suite, claims: list[Claim], planned: list[int], rule: str, upto: int | None = None):
+    """(claim results, looks completed) of the run folder's records so far, seeds below ``upto`` only:
+    a resumed run whose folder holds later rounds' seeds already still takes each round's look in turn."""
     records = runs.combine(run_dir)
     solved = {name: t.solved_return for name, t in load_tasks().items()}
     table = per_seed_table(records, settings_table(suite), solved)
+    if upto is not None:
+        table = table[table["seed"] < upto]
     return sequential_claims(table, claims, planned, rule, n_boot=0)
 
 
@@ -121,7 +124,7 @@ def run_adaptive(suite: Suite, run_dir: Path, *, round_seeds: int = DEFAULT_ROUN
             if failed:
                 return run_dir, failed  # a later round would test claims on missing seeds
         _note_round(run_dir, adaptive, k, n, wanted)
-        results, completed = replay(run_dir, suite, claims, planned, spending)
+        results, completed = replay(run_dir, suite, claims, planned, spending, upto=n)
         still = undecided(results)
         counts = {v: sum(r.verdict == v for r in results) for v in ("reproduced", "not reproduced", "inconclusive")}
         log(f"round {k + 1}: look {completed} of {len(planned)}: " + ", ".join(f"{c} {v}" for v, c in counts.items()))
