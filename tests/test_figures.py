@@ -182,6 +182,14 @@ def test_the_shared_legend_names_the_panels_a_curve_ends_early_in(monkeypatch, t
     assert legend_texts(figs[0]) == ["PPO (n=3)", "DQfD (n=3, ends at episode 100 in a, 80 in c)"]
 
 
+def test_the_shared_legend_gives_each_panels_seed_count_when_they_differ(monkeypatch, tmp_path):
+    figs = captured(monkeypatch, figures)
+    records = pd.concat([training("ppo", capped_runs(10, 100), "a"), training("ppo", capped_runs(5, 100), "b"),
+                         training("dqfd", capped_runs(5, 100), "a"), training("dqfd", capped_runs(5, 100), "b")])
+    group_figure("g", [{"name": "a"}, {"name": "b"}], records, METHODS, styles_for("ppo", "dqfd"), tmp_path)
+    assert legend_texts(figs[0]) == ["PPO (n=10 in a, n=5 in b)", "DQfD (n=5)"]
+
+
 # ------------------------------------------------------------------------------------ flat lines
 def flat_lines(ax) -> dict[str, float]:
     return {line.get_color(): line.get_ydata()[0] for line in ax.lines if len(line.get_xdata()) == 2

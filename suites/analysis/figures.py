@@ -83,7 +83,7 @@ def label(methods: dict, name: str) -> str:
 class Entry(NamedTuple):
     """What a panel drew for one method, for the figure's legend."""
     handle: object
-    detail: str            # e.g. "n=5": kept in the legend when every panel agrees
+    detail: str            # e.g. "n=5": once in the legend when every panel agrees, else per panel
     ends_at: int | None    # last episode of a curve shorter than the panel's longest one
 
 
@@ -199,13 +199,29 @@ def draw_noise(ax, evals: pd.DataFrame, setting: dict, styles: dict) -> dict[str
 def legend_label(name: str, drawn: list[tuple[str, Entry]]) -> str:
     """One legend text for a method over the panels ``drawn`` ((panel, entry) pairs) of a figure."""
     details = {entry.detail for _, entry in drawn}
-    parts = list(details) if len(details) == 1 else []  # counts that differ by panel are left out
+    if len(details) == 1:
+        parts = list(details)
+    else:  # seed counts differ by panel (an adaptive run extends only some arms): say each panel's
+        parts = [", ".join(f"{entry.detail} in {panel}" for panel, entry in drawn)]
     ends = {panel: entry.ends_at for panel, entry in drawn if entry.ends_at}
     if ends and len(ends) == len(drawn) and len(set(ends.values())) == 1:
         parts.append(f"ends at episode {next(iter(ends.values()))}")
     elif ends:
         parts.append("ends at episode " + ", ".join(f"{e} in {panel}" for panel, e in ends.items()))
     return f"{name} ({', '.join(parts)})" if parts else name
+
+
+def shared_legend(fig, handles: dict, ncol: int) -> int:
+    """The figure's legend below its panels, in as many of ``ncol`` columns as fit its width (long
+    per-panel labels take fewer); returns its number of rows."""
+    renderer = fig.canvas.get_renderer()
+    while True:
+        legend = fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol,
+                            fontsize=8, frameon=False, handlelength=3.5)  # long enough to show each dash pattern
+        if ncol == 1 or legend.get_window_extent(renderer).width <= fig.bbox.width:
+            return -(-len(handles) // ncol)
+        legend.remove()
+        ncol -= 1
 
 
 def in_registry_order(names, methods: dict) -> list[str]:
@@ -247,10 +263,7 @@ def group_figure(group: str, settings: list[dict], records: pd.DataFrame, method
             handles[pairs[0][1].detail] = pairs[0][1].handle
         else:
             handles[legend_label(label(methods, method), pairs)] = pairs[0][1].handle
-    ncol = min(3 if len(panels) > 1 else 2, len(handles))  # one 8-inch panel holds two columns of long labels
-    rows = -(-len(handles) // ncol)
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol,
-               fontsize=8, frameon=False, handlelength=3.5)  # long enough to show each dash pattern
+    rows = shared_legend(fig, handles, min(3 if len(panels) > 1 else 2, len(handles)))
     what = "bars" if len(noise) == len(panels) else "shaded" if not noise else "shading and bars"
     fig.suptitle(f"{group}: mean over seeds; {what}: 95% bootstrap CI of the mean (seeds resampled)", fontsize=10)
     fig.tight_layout(rect=(0, 0.045 * rows + 0.02, 1, 0.97))
