@@ -165,8 +165,7 @@ def _raise_cap(run_dir: Path, first_round) -> None:
                        f"on resume, not {key}")
     if new["max_seeds"] < old["max_seeds"]:
         raise RunError(f"--resume {run_dir} --max-seeds {new['max_seeds']}: that run's cap is {old['max_seeds']}; a "
-                       "cap can be raised on resume, not lowered (its looks were taken at the higher cap's stricter "
-                       "boundaries)")
+                       "cap can be raised on resume, not lowered (a lower cap would loosen the looks already taken)")
     manifest["plan"] = key
     manifest.setdefault("cap_raised", []).append({"from": old["max_seeds"], "to": new["max_seeds"],
                                                   "looks_before": old["looks"]})
