@@ -8,7 +8,7 @@ import pytest
 from suites.analysis.compare import compare_runs
 from suites.definition.registry import load_suite
 from suites.execution.cost import estimate_seconds, rate
-from suites.execution.runner import MAX_BLOCK, blocks, block_size, plan
+from suites.execution.runner import MAX_BLOCK, blocks, block_size, eta_seconds, plan
 from suites.execution.trial import block_id
 from suites.store import runs
 
@@ -61,6 +61,17 @@ def fake_run(path, shift, draw, seeds=8, episodes=60):
     path.mkdir()
     pd.DataFrame(rows, columns=runs.COLUMNS).to_parquet(path / "records.parquet")
     return path
+
+
+def test_the_eta_scales_estimates_by_finished_blocks_and_counts_the_work_in_flight():
+    cost = {"a": 10.0, "b": 10.0, "c": 10.0, "d": 10.0}
+    # nothing finished: the estimates as they are, over 2 CPUs
+    assert eta_seconds(cost, {}, {"a": 0.0, "b": 0.0}, now=4.0, slots=2) == pytest.approx((6 + 6 + 20) / 2)
+    # "a" took twice its estimate: so will the others; "b" has run 15 of its 20 s
+    assert eta_seconds(cost, {"a": 20.0}, {"b": 5.0}, now=20.0, slots=2) == pytest.approx((5 + 40) / 2)
+    # a block in flight that needs longer than the rest spread over the CPUs sets the ETA
+    assert eta_seconds({"a": 10.0, "b": 100.0}, {"a": 10.0}, {"b": 0.0}, now=10.0, slots=2) == pytest.approx(90)
+    assert eta_seconds(cost, dict.fromkeys(cost, 12.0), {}, now=50.0, slots=2) == 0.0
 
 
 def test_compare_finds_a_shift_and_not_noise(tmp_path):

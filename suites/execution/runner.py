@@ -214,16 +214,31 @@ def prepare_artifacts(the_plan: Plan, run_dir: Path, trials=None, log=print) -> 
     return paths
 
 
+def eta_seconds(cost: dict[str, float], took: dict[str, float], running: dict[str, float], now: float,
+                slots: int) -> float:
+    """Seconds left: blocks' estimated costs (:mod:`suites.execution.cost`) scaled by how long the
+    finished blocks took against theirs, minus what the blocks in flight have run (``running``: their
+    start times), spread over ``slots`` CPUs, and no less than the longest block in flight still needs.
+    Finished blocks only would count the in-flight ones' work as not done (on 2 CPUs, ETAs of twice
+    the truth after the first block)."""
+    estimated = sum(cost[t] for t in took)
+    speed = sum(took.values()) / estimated if estimated > 0 else 1.0
+    in_flight = [max(cost[t] * speed - (now - start), 0.0) for t, start in running.items()]
+    queued = sum(cost[t] * speed for t in cost if t not in took and t not in running)
+    return max(max(in_flight, default=0.0), (sum(in_flight) + queued) / max(slots, 1))
+
+
 class _Progress:
-    """Ray Tune callback printing one line per finished block, with an ETA.
+    """Ray Tune callback printing one line per finished block, and every minute a heartbeat, with
+    an ETA (:func:`eta_seconds`) that a fast or a slow machine corrects as blocks finish."""
 
-    The ETA weighs blocks by their estimated cost (:mod:`suites.execution.cost`): elapsed time x
-    (estimated cost left / estimated cost done), so a fast or a slow machine corrects it as it goes."""
-
-    def __init__(self, specs: list[dict], log, retries: int, on_retry):
+    def __init__(self, specs: list[dict], log, retries: int, on_retry, slots: int = 1):
         from ray import tune
 
         class Callback(tune.Callback):
+            def on_trial_start(cb, iteration, trials, trial, **info):
+                self.running.setdefault(trial.config["spec"]["trial_id"], time.time())
+
             def on_trial_complete(cb, iteration, trials, trial, **info):
                 self.finished(trial, error=False)
 
@@ -239,7 +254,7 @@ class _Progress:
         self.callback = Callback()
         self.total, self.log, self.max_retries, self.on_retry = len(specs), log, retries, on_retry
         self.cost = {s["trial_id"]: max(s.get("estimate_s", 1.0), 1e-3) for s in specs}
-        self.cost_left = sum(self.cost.values())
+        self.slots, self.running, self.took = slots, {}, {}  # start times in flight; finished blocks' seconds
         self.done = self.failed = 0
         self.retries: list[dict] = []  # which trial, which attempt, why
         self.start = self.last_line = time.time()
@@ -257,10 +272,10 @@ class _Progress:
     def finished(self, trial, error: bool) -> None:
         self.done += 1
         spec = trial.config["spec"]
-        elapsed = time.time() - self.start
-        total = sum(self.cost.values())
-        self.cost_left -= self.cost.get(spec["trial_id"], 0.0)
-        eta = elapsed * self.cost_left / max(total - self.cost_left, 1e-9)
+        now = time.time()
+        elapsed = now - self.start
+        if spec["trial_id"] in self.cost:
+            self.took[spec["trial_id"]] = now - self.running.pop(spec["trial_id"], self.start)
         if error:
             self.failed += 1
             first = next(iter(spec["members"].values()))
@@ -270,13 +285,18 @@ class _Progress:
             what = (f"final return {r.get('final_return', float('nan')):7.1f} (mean of {len(spec['seeds'])}), "
                     f"{r.get('env_steps', 0):>10,} steps")
         self.log(f"[{self.done:>3}/{self.total}] {spec['trial_id']:<44} {what} | "
-                 f"elapsed {_clock(elapsed)}, ETA {_clock(eta)}")
+                 f"elapsed {_clock(elapsed)}, ETA {_clock(self.eta(now))}")
         self.last_line = time.time()
 
+    def eta(self, now: float) -> float:
+        return eta_seconds(self.cost, self.took, self.running, now, self.slots)
+
     def heartbeat(self) -> None:
-        if time.time() - self.last_line > 60:
-            self.log(f"      ... {self.done}/{self.total} trials finished, elapsed {_clock(time.time() - self.start)}")
-            self.last_line = time.time()
+        now = time.time()
+        if now - self.last_line > 60:
+            self.log(f"      ... {self.done}/{self.total} trials finished, elapsed {_clock(now - self.start)}, "
+                     f"ETA {_clock(self.eta(now))}")
+            self.last_line = now
 
 
 def failure_cause(error_file: str | None) -> str:
@@ -357,9 +377,10 @@ def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, 
     import ray
     from ray import tune
 
-    progress = _Progress(todo, log, retries, on_retry)
+    cpus = int(ray.cluster_resources().get("CPU", 0))
+    progress = _Progress(todo, log, retries, on_retry, slots=cpus)
     seeds = sum(len(spec["seeds"]) for spec in todo)
-    log(f"running {len(todo)} blocks ({seeds} trials) on {int(ray.cluster_resources().get('CPU', 0))} CPUs -> {run_dir}")
+    log(f"running {len(todo)} blocks ({seeds} trials) on {cpus} CPUs -> {run_dir}")
     tuner = tune.Tuner(
         tune.with_resources(_trainable, {"cpu": 1}),
         param_space={"spec": tune.grid_search(todo)},
