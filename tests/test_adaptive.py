@@ -172,3 +172,15 @@ def test_a_raised_cap_gives_the_run_planned_with_it_and_a_lower_one_is_refused(t
     assert raised["cap_raised"] == [{"from": 6, "to": 9, "looks_before": [3, 6]}]
     with pytest.raises(RunError, match="only its --max-seeds"):
         run(tmp_path / "raised", max_seeds=12, spending="obrien-fleming", resume=True)
+
+
+@pytest.mark.parametrize("rule", ["pocock", "obrien-fleming"])
+def test_a_higher_cap_spends_less_alpha_at_every_look_both_plans_share(rule):
+    from suites.analysis.claims.spending import increments, looks
+
+    for round_seeds in (2, 3, 5):  # what makes raising a cap on resume safe (adaptive's docstring)
+        for low in range(round_seeds, 31):
+            for high in range(low + 1, 41):
+                a, b = (dict(zip(looks(round_seeds, c), increments(0.05, looks(round_seeds, c), rule)))
+                        for c in (low, high))
+                assert all(b[n] < a[n] for n in a if n in b), (round_seeds, low, high)
