@@ -274,8 +274,7 @@ class _Progress:
         spec = trial.config["spec"]
         now = time.time()
         elapsed = now - self.start
-        if spec["trial_id"] in self.cost:
-            self.took[spec["trial_id"]] = now - self.running.pop(spec["trial_id"], self.start)
+        self.took[spec["trial_id"]] = now - self.running.pop(spec["trial_id"], self.start)
         if error:
             self.failed += 1
             first = next(iter(spec["members"].values()))
@@ -286,7 +285,7 @@ class _Progress:
                     f"{r.get('env_steps', 0):>10,} steps")
         self.log(f"[{self.done:>3}/{self.total}] {spec['trial_id']:<44} {what} | "
                  f"elapsed {_clock(elapsed)}, ETA {_clock(self.eta(now))}")
-        self.last_line = time.time()
+        self.last_line = now
 
     def eta(self, now: float) -> float:
         return eta_seconds(self.cost, self.took, self.running, now, self.slots)
