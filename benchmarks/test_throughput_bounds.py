@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.dqfd import DQfDConfig
-from baselines.ppo import PPOConfig, stacked_forward
+from baselines.ppo import PPO, PPOConfig, stacked_forward
 from suites.envs.vector import VectorCartPole
 
 S = 10  # the block size the goals name
@@ -86,10 +86,8 @@ def test_ppo_update_products(benchmark):
 def test_acting_floor(benchmark):
     """The actor's forward on one observation per seed plus one vector-CartPole step, S seeds."""
     cfg = PPOConfig()
-    rng = np.random.default_rng(0)
-    shapes = {"a1w": (OBS, cfg.hidden), "a1b": (cfg.hidden,), "a2w": (cfg.hidden, cfg.hidden),
-              "a2b": (cfg.hidden,), "a3w": (cfg.hidden, ACTIONS), "a3b": (ACTIONS,)}
-    p = {k: rng.standard_normal((S, *v)).astype(np.float32) * 0.1 for k, v in shapes.items()}
+    agent = PPO(OBS, ACTIONS, cfg, seeds=list(range(S)))
+    p = agent.layout.views(agent.theta)  # the learner's own stacked actor weights
     env = VectorCartPole(S)
     obs = env.reset(list(range(S)))
     pushes = [np.zeros(S, dtype=np.int64), np.ones(S, dtype=np.int64)]  # left, right: the pole stays up a while
@@ -100,8 +98,9 @@ def test_acting_floor(benchmark):
         stacked_forward(p, "a", obs[:, None, :])
         k += 1
         obs, _, term, trunc = env.step(pushes[k & 1])[:4]
-        if (term | trunc).any():
-            obs = env.reset_done(term | trunc)
+        ended = term | trunc
+        if ended.any():
+            obs = env.reset_done(ended)
 
     benchmark.pedantic(step, rounds=200, iterations=50, warmup_rounds=5)
     acting = benchmark.stats.stats.median
