@@ -17,7 +17,10 @@ from suites.store.demos import DemoFileError
 from suites.store.knowledge import ArtifactError
 from suites.store.runs import RunDirError, check_writable
 
-USER_ERRORS = (DefinitionError, DemoFileError, RunDirError, ArtifactError, RaySessionError)  # claims' errors too
+from suites.analysis.claims.suite_data import PerSeedError
+
+USER_ERRORS = (DefinitionError, DemoFileError, RunDirError, ArtifactError, RaySessionError,
+               PerSeedError)  # claims' errors too
 
 
 def _positive_int(text: str) -> int:
@@ -149,6 +152,18 @@ def add_policy_commands(sub) -> None:
     watch.add_argument("--episodes", type=_positive_int, default=1,
                        help="episodes of the final greedy checkpoint to show (default 1, at most 10)")
     watch.add_argument("--out", type=Path, help="GIF file (default RUN_DIR/watch/<setting>__<method>__seed<N>.gif)")
+    validate = sub.add_parser("validate-stats", help="null and power simulations of the verdict procedure (error "
+                              "rates with 95%% intervals, on synthetic data and a stored run's per-seed metrics)")
+    validate.add_argument("--reps", type=_positive_int, default=None,
+                          help="replications per simulation (default 1000; --quick: 150)")
+    validate.add_argument("--quick", action="store_true", help="the CI part: fewer scenarios and replications")
+    validate.add_argument("--per-seed", type=Path, action="append", default=None, metavar="CSV",
+                          help="a stored run's per-seed table (default: results/published/*/per_seed.csv); its "
+                               "settings are split by the suite that defines them")
+    validate.add_argument("--spending", choices=("pocock", "obrien-fleming"), action="append", default=None,
+                          help="the spending rule(s) to simulate (default: both; --quick: pocock)")
+    validate.add_argument("--workers", type=_positive_int, default=None, help="processes (default: the CPUs)")
+    validate.add_argument("--out", type=Path, default=None, help="also write the tables (markdown) to this file")
     evaluate = sub.add_parser("evaluate", help="re-evaluate every saved CartPole policy of a run under new "
                               "physics or observation noise (writes RUN_DIR/evaluations/)")
     evaluate.add_argument("run_dir", type=Path, metavar="RUN_DIR")
@@ -157,6 +172,23 @@ def add_policy_commands(sub) -> None:
                            help="CartPole physics (pole_length, cart_mass, pole_mass, gravity, force_mag, tau)")
     condition.add_argument("--noise", type=_phi, nargs="+", metavar="PHI",
                            help="observation noise levels, the noise suite's protocol")
+
+
+def cmd_validate(args) -> int:
+    from suites.analysis.claims.simulate import validate
+    from suites.analysis.claims.suite_data import published_tables, read_tables
+
+    tables = read_tables(args.per_seed) if args.per_seed else published_tables()
+    if args.out is not None:
+        check_writable(args.out.parent if str(args.out.parent) else Path("."), "--out")
+    reps = args.reps or (150 if args.quick else 1000)
+    rules = tuple(dict.fromkeys(args.spending or (("pocock",) if args.quick else ("pocock", "obrien-fleming"))))
+    text, _ = validate(reps, tables, rules, quick=args.quick, workers=args.workers or os.cpu_count() or 1,
+                       log=lambda line: print(line, flush=True))
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text)
+    return 0
 
 
 def cmd_watch(args) -> int:
@@ -356,6 +388,8 @@ def main(argv: list[str] | None = None) -> int:
             _warn_drift()
             return run_check(update=args.update, num_cpus=args.num_cpus, smoke=not args.no_smoke,
                              log=lambda line: print(line, flush=True))
+        if args.command == "validate-stats":
+            return cmd_validate(args)
         if args.command in ("watch", "evaluate"):
             return cmd_watch(args) if args.command == "watch" else cmd_evaluate(args)
         return cmd_expert(args)

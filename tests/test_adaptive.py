@@ -67,7 +67,7 @@ def fake(monkeypatch):
 
 
 def run(tmp_path, **kw):
-    kw = {"round_seeds": 3, "max_seeds": 9, "episodes": EPISODES, "log": lambda line: None, **kw}
+    kw = {"round_seeds": 5, "max_seeds": 15, "episodes": EPISODES, "log": lambda line: None, **kw}
     return adaptive.run_adaptive(load_suite("sparse_reward"), tmp_path / "run", **kw)
 
 
@@ -85,27 +85,28 @@ def test_rounds_add_seeds_only_where_claims_are_undecided(tmp_path, fake):
     assert not failed
     manifest = runs.read_manifest(run_dir)
     rounds = manifest["adaptive"]["rounds"]
-    assert [r["seeds"] for r in rounds] == [3, 6, 9][:len(rounds)] and len(rounds) >= 2
+    assert [r["seeds"] for r in rounds] == [5, 10, 15][:len(rounds)] and len(rounds) >= 2
     every = {f"{s.name}/{m}" for s in load_suite("sparse_reward").settings for m in s.methods}
     assert set(rounds[0]["arms"]) == every  # the first round runs the whole suite
-    assert set(rounds[1]["arms"]) < every  # later ones only the arms of undecided claims
     assert not any("rlbnk_switch_table2" in a for a in rounds[1]["arms"])  # in no claim: never extended
 
     # the replay of the records gives the decisions the rounds were based on
     table = per_seed_table(runs.read_records(run_dir), adaptive.settings_table(load_suite("sparse_reward")),
                            {n: t.solved_return for n, t in load_tasks().items()})
     claims = adaptive.covered_claims(load_suite("sparse_reward"))
-    results, looks = sequential_claims(table, claims, [3, 6, 9], "pocock", n_boot=0)
+    results, looks = sequential_claims(table, claims, [5, 10, 15], "pocock", n_boot=0)
     assert looks == len(rounds)
-    decided_first = {r.claim.id for r in results if r.look == 0}
-    assert decided_first and all(r.seeds == 3 for r in results if r.look == 0)
+    first = min(r.look for r in results if r.look is not None)  # the first look that decided anything
+    decided_first = {r.claim.id for r in results if r.look == first}
+    assert first < len(rounds) - 1 and all(r.seeds == [5, 10, 15][first] for r in results if r.look == first)
+    assert set(rounds[first + 1]["arms"]) < every  # later rounds run only the arms of undecided claims
     for r in results:
         if r.claim.id in decided_first:  # a claim decided in round 1 got no arm of its own extended...
             own = adaptive.claim_pairs(r.claim, load_suite("sparse_reward"))
             still = set().union(*(adaptive.claim_pairs(o.claim, load_suite("sparse_reward")) for o in results
                                   if o.claim.id not in decided_first))
             for s, m in own - still:
-                assert table[(table["setting"] == s) & (table["method"] == m)]["seed"].max() == 2
+                assert table[(table["setting"] == s) & (table["method"] == m)]["seed"].max() == [5, 10, 15][first] - 1
     assert all(r.cap_reached for r in results if r.verdict == "inconclusive") or looks < 3
 
 
@@ -140,47 +141,35 @@ def test_a_finished_fixed_run_continues_as_the_first_round(tmp_path, monkeypatch
     monkeypatch.setattr(adaptive, "execute", FakeExecutor())
     run(tmp_path / "auto")
     fixed = FakeExecutor()
-    fixed(plan(load_suite("sparse_reward"), seeds=3, episodes=EPISODES), tmp_path / "fixed")  # run ... --seeds 3
-    with pytest.raises(RunError, match="only if made with"):  # 3 seeds cannot be a round of 2
-        adaptive.run_adaptive(load_suite("sparse_reward"), tmp_path / "fixed", round_seeds=2, max_seeds=8,
+    fixed(plan(load_suite("sparse_reward"), seeds=5, episodes=EPISODES), tmp_path / "fixed")  # run ... --seeds 5
+    with pytest.raises(RunError, match="only if made with"):  # 5 seeds cannot be a round of 4
+        adaptive.run_adaptive(load_suite("sparse_reward"), tmp_path / "fixed", round_seeds=4, max_seeds=12,
                               episodes=EPISODES, resume=True, log=lambda line: None)
     monkeypatch.setattr(adaptive, "execute", FakeExecutor())
-    adaptive.run_adaptive(load_suite("sparse_reward"), tmp_path / "fixed", round_seeds=3, max_seeds=9,
+    adaptive.run_adaptive(load_suite("sparse_reward"), tmp_path / "fixed", round_seeds=5, max_seeds=15,
                           episodes=EPISODES, resume=True, log=lambda line: None)
     assert runs.finished_trials(tmp_path / "fixed") == runs.finished_trials(tmp_path / "auto" / "run")
     manifest = runs.read_manifest(tmp_path / "fixed")
-    assert manifest["plan"]["seeds"] == "auto" and manifest["continued_from_fixed_seeds"] == 3
+    assert manifest["plan"]["seeds"] == "auto" and manifest["continued_from_fixed_seeds"] == 5
 
 
-def test_a_raised_cap_gives_the_run_planned_with_it_and_a_lower_one_is_refused(tmp_path, monkeypatch):
+def test_a_cap_is_raised_only_before_the_last_look_and_spends_what_is_left(tmp_path, monkeypatch):
     monkeypatch.setattr(adaptive, "execute", FakeExecutor())
-    run(tmp_path / "planned", max_seeds=9)  # the run planned with the higher cap from the start
-    monkeypatch.setattr(adaptive, "execute", FakeExecutor())
-    run(tmp_path / "raised", max_seeds=6)
-    small = runs.finished_trials(tmp_path / "raised" / "run")
-    assert small < runs.finished_trials(tmp_path / "planned" / "run")  # stricter looks: a superset of arms
+    run(tmp_path / "finished", max_seeds=10)
     with pytest.raises(RunError, match="not lowered"):
-        run(tmp_path / "raised", max_seeds=4, resume=True)
-    topping = FakeExecutor()
-    monkeypatch.setattr(adaptive, "execute", topping)
+        run(tmp_path / "finished", max_seeds=5, resume=True)
+    with pytest.raises(RunError, match="spent all of its alpha"):  # raising after the verdicts: refused
+        run(tmp_path / "finished", max_seeds=15, resume=True)
+    # a run interrupted in its second (last) round has taken one look: its cap can still be raised
+    monkeypatch.setattr(adaptive, "execute", FakeExecutor(fail_in_round=2))
+    with pytest.raises(KeyboardInterrupt):
+        run(tmp_path / "raised", max_seeds=10)
+    monkeypatch.setattr(adaptive, "execute", FakeExecutor())
     lines = []
-    run(tmp_path / "raised", max_seeds=9, resume=True, log=lines.append)
-    assert [line.split(":")[1] for line in lines if ": look" in line][:2] == [" look 1 of 3", " look 2 of 3"]
-    assert runs.finished_trials(tmp_path / "raised" / "run") == runs.finished_trials(tmp_path / "planned" / "run")
-    planned, raised = (runs.read_manifest(tmp_path / d / "run") for d in ("planned", "raised"))
-    assert raised["adaptive"] == planned["adaptive"] and raised["plan"] == planned["plan"]
-    assert raised["cap_raised"] == [{"from": 6, "to": 9, "looks_before": [3, 6]}]
+    run(tmp_path / "raised", max_seeds=15, resume=True, log=lines.append)
+    manifest = runs.read_manifest(tmp_path / "raised" / "run")
+    assert manifest["cap_raised"] == [{"from": 10, "to": 15, "looks_before": [5, 10], "after_look": 1}]
+    assert manifest["plan"]["adaptive"]["looks"] == [5, 10, 15]
+    assert any("look 1 of 3" in line for line in lines)
     with pytest.raises(RunError, match="only its --max-seeds"):
-        run(tmp_path / "raised", max_seeds=12, spending="obrien-fleming", resume=True)
-
-
-@pytest.mark.parametrize("rule", ["pocock", "obrien-fleming"])
-def test_a_higher_cap_spends_less_alpha_at_every_look_both_plans_share(rule):
-    from suites.analysis.claims.spending import increments, looks
-
-    for round_seeds in (2, 3, 5):  # what makes raising a cap on resume safe (adaptive's docstring)
-        for low in range(round_seeds, 31):
-            for high in range(low + 1, 41):
-                a, b = (dict(zip(looks(round_seeds, c), increments(0.05, looks(round_seeds, c), rule)))
-                        for c in (low, high))
-                assert all(b[n] < a[n] for n in a if n in b), (round_seeds, low, high)
+        run(tmp_path / "raised", max_seeds=20, spending="obrien-fleming", resume=True)

@@ -8,7 +8,8 @@ import pytest
 from scipy import stats as st
 
 from suites.analysis import claims as C
-from suites.analysis.claims.hypotheses import t_pvalues
+from suites.analysis.claims import resampling
+from suites.analysis.claims.hypotheses import pointed_verdict, pvalues, thresholds
 from suites.analysis.claims.verdict import claim_verdict
 from suites.definition.claims import Claim, ClaimDefinitionError, load_claims
 from suites.definition.registry import load_suite, load_tasks
@@ -26,13 +27,13 @@ CAP = np.full(5, 500.0)
 pytestmark = pytest.mark.usefixtures("no_warnings")
 
 
-def frame(spec: dict) -> pd.DataFrame:
-    """``{(setting, method): {metric: values}}`` -> a per-seed table."""
+def frame(spec: dict, cap: float | None = None) -> pd.DataFrame:
+    """``{(setting, method): {metric: values}}`` -> a per-seed table (``cap``: the task's largest return)."""
     rows = []
     for (setting, method), metrics in spec.items():
         n = len(next(iter(metrics.values())))
         for i in range(n):
-            rows.append({"setting": setting, "method": method, "seed": i,
+            rows.append({"setting": setting, "method": method, "seed": i, "return_cap": np.nan if cap is None else cap,
                          **{k: float(v[i]) for k, v in metrics.items()}})
     return pd.DataFrame(rows)
 
@@ -94,6 +95,7 @@ BAD = {
     "no margin": ('hypothesis = "equivalence"', "margin", "needs a margin"),
     "fixed policy on the training curve": ('baseline = "bc"', "metric", "fixed policies, scored by greedy evaluation"),
     "at_least too large": ("at_least = 2", "at_least", "between 1 and the claim's 1 elementary tests"),
+    "spread without a factor": ('kind = "spread"', "margin", "factor between the standard deviations"),
 }
 
 
@@ -114,24 +116,24 @@ def test_bad_claims_file_one_line_error(tmp_path, case):
 
 
 # ---------------------------------------------------------------------------------- the hypotheses
-def test_pvalues_are_the_shifted_welch_tests():
-    a, b, m = HIGH, HIGH - 20 + NOISY_A - 11.2, 25.0
-    d = a.mean() - b.mean()
-    se = math.sqrt(a.var(ddof=1) / 5 + b.var(ddof=1) / 5)
-    df = st.ttest_ind(a, b, equal_var=False).df
+def test_pvalues_follow_the_hypothesis_table():
+    calls = []
 
-    def welch(shift, alternative):  # H1: mean(a) - mean(b) (> or <) shift
-        return st.ttest_ind(a - shift, b, equal_var=False, alternative=alternative).pvalue
+    def pv(c):  # a stand-in test that records the thresholds it is asked about
+        calls.append(c)
+        return 0.01 * (1 + c / 100), 0.02 * (1 + c / 100)
 
-    p_for, p_against = t_pvalues("superiority", d, se, df, m)
-    assert math.isclose(p_for, welch(0, "greater")) and math.isclose(p_against, welch(m, "less"))
-    p_for, p_against = t_pvalues("noninferiority", d, se, df, m)
-    assert math.isclose(p_for, welch(-m, "greater")) and math.isclose(p_against, welch(-m, "less"))
-    p_for, p_against = t_pvalues("equivalence", d, se, df, m)
-    assert math.isclose(p_for, max(welch(-m, "greater"), welch(m, "less")))
-    assert math.isclose(p_against, min(1, 2 * min(welch(m, "greater"), welch(-m, "less"))))
-    # without a margin, superiority is refuted only by the opposite direction
-    assert math.isclose(t_pvalues("superiority", d, se, df, None)[1], welch(0, "less"))
+    m = 25.0
+    assert pvalues("superiority", pv, m) == pv(m) and calls[:1] == [m]  # one threshold for both verdicts
+    calls.clear()
+    assert pvalues("noninferiority", pv, m) == pv(-m) and calls[0] == -m
+    p_for, p_against = pvalues("equivalence", pv, m)
+    assert p_for == max(pv(-m)[0], pv(m)[1]) and p_against == min(1.0, 2 * min(pv(m)[0], pv(-m)[1]))
+    assert thresholds("superiority", None) == (0.0,)
+    for d, verdict in ((30.0, "reproduced"), (20.0, "not reproduced")):
+        assert pointed_verdict("superiority", d, m) == verdict
+    assert pointed_verdict("equivalence", 10.0, m) == "reproduced" and pointed_verdict("equivalence", -30, m) == \
+        "not reproduced"
 
 
 def test_superiority_verdicts_are_symmetric():
@@ -145,12 +147,58 @@ def test_superiority_verdicts_are_symmetric():
     assert evaluate(noisy, [claim("tie")])["tie"].verdict == "inconclusive"  # no margin: nothing refutes it
 
 
-def test_both_at_the_cap_is_no_improvement_that_matters():
-    df = frame({("s", "m"): {"final_eval": CAP}, ("s", "b"): {"final_eval": CAP}})
+def test_an_improvement_smaller_than_the_margin_is_not_reproduced():
+    # one margin for both verdicts: better by 8 (clearly) against a margin of 25 is no improvement that matters
+    df = frame({("s", "m"): {"final": HIGH + 8}, ("s", "b"): {"final": HIGH}})
+    r = evaluate(df, [claim("small", margin=25.0)])["small"]
+    assert r.verdict == "not reproduced" and r.main.bounds == (25.0,)
+    assert evaluate(df, [claim("small", margin=1.0)])["small"].verdict == "reproduced"
+
+
+def test_both_at_the_cap_is_tied_at_the_cap():
+    df = frame({("s", "m"): {"final_eval": CAP}, ("s", "b"): {"final_eval": CAP}}, cap=500.0)
     r = evaluate(df, [claim("cap", metric="final_eval", margin=25.0)])["cap"]
-    assert r.verdict == "not reproduced" and r.main.difference == 0
-    assert evaluate(df, [claim("eq", metric="final_eval", hypothesis="equivalence", margin=25.0)])["eq"].verdict \
-        == "reproduced"
+    assert r.verdict == "tied at the cap" and r.main.difference == 0 and math.isnan(r.main.p_for_adj)
+    assert "largest return" in C.verdict_markdown([r])
+    eq = evaluate(df, [claim("eq", metric="final_eval", hypothesis="equivalence", margin=25.0)])["eq"]
+    assert eq.verdict == "tied at the cap"
+    # the same numbers on a task without a ceiling are no variance, not a tie: no verdict either
+    assert evaluate(frame({("s", "m"): {"final_eval": CAP}, ("s", "b"): {"final_eval": CAP}}),
+                    [claim("cap", metric="final_eval", margin=25.0)])["cap"].verdict == "inconclusive"
+    # one seed off the cap is no tie
+    off = CAP.copy()
+    off[0] = 450.0
+    df = frame({("s", "m"): {"final_eval": CAP}, ("s", "b"): {"final_eval": off}}, cap=500.0)
+    assert evaluate(df, [claim("cap", metric="final_eval", margin=25.0)])["cap"].verdict == "inconclusive"
+
+
+ZERO_VARIANCE_KINDS = {
+    "compare": dict(),
+    "noninferiority": dict(hypothesis="noninferiority", margin=25.0),
+    "equivalence": dict(hypothesis="equivalence", margin=25.0),
+    "slope": dict(kind="slope", settings=("t1", "t2", "t3"), baselines=(), direction="less", margin=25.0),
+    "slope difference": dict(kind="slope_difference", settings=("t1", "t2", "t3"), margin=25.0),
+    "spread": dict(kind="spread", direction="less", margin=1.25),
+    "level": dict(kind="level", hypothesis="noninferiority", baselines=(), value=475.0, margin=25.0),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(ZERO_VARIANCE_KINDS))
+def test_two_seeds_without_variance_decide_nothing(kind):
+    kw = ZERO_VARIANCE_KINDS[kind]
+    settings = kw.get("settings", ("s",))
+    for a, b in ((500.0, 500.0), (500.0, 300.0), (100.0, 500.0)):
+        spec = {(s, "m"): {"final": np.full(2, a)} for s in settings} | \
+            {(s, "b"): {"final": np.full(2, b + 10 * i)} for i, s in enumerate(settings)}
+        r = evaluate(frame(spec), [claim("z", **kw)])["z"]
+        assert r.verdict not in ("reproduced", "not reproduced"), (a, b, r.verdict)
+
+
+def test_500_against_499_on_every_seed_is_not_reproduced_evidence():
+    df = frame({("s", "m"): {"final_eval": CAP}, ("s", "b"): {"final_eval": CAP - 1}}, cap=500.0)
+    for margin in (None, 25.0):
+        r = evaluate(df, [claim("near", metric="final_eval", margin=margin)])["near"]
+        assert r.verdict == "inconclusive" and "zero standard error" in r.main.note
 
 
 def test_noninferiority_and_equivalence():
@@ -164,14 +212,20 @@ def test_noninferiority_and_equivalence():
     assert out["ni"].verdict == "not reproduced" and out["eq"].verdict == "not reproduced"
 
 
-def test_level_claim():
+def test_level_claim_is_a_sign_test_of_the_median():
     good = frame({("s", "m"): {"eval_after_200": np.array([490.0, 500, 495, 500, 485])}})
     bad = frame({("s", "m"): {"eval_after_200": np.array([300.0, 350, 280, 320, 310])}})
     c = claim("lvl", kind="level", hypothesis="noninferiority", metric="eval_after_200", baselines=(), value=475.0,
               margin=25.0)
-    assert evaluate(good, [c])["lvl"].verdict == "reproduced"
+    r = evaluate(good, [c])["lvl"]
+    assert r.verdict == "reproduced" and math.isclose(r.main.p_for, 0.5**5) and r.main.test == "sign test"
     r = evaluate(bad, [c])["lvl"]
-    assert r.verdict == "not reproduced" and r.main.mean_baseline == 475.0
+    assert r.verdict == "not reproduced" and r.main.mean_baseline == 475.0 and r.main.difference == 310 - 475
+    # every seed at the cap is evidence for a median (no variance needed), at the sign test's exact level
+    at_cap = frame({("s", "m"): {"eval_after_200": np.full(5, 500.0)}}, cap=500.0)
+    assert evaluate(at_cap, [c])["lvl"].verdict == "reproduced"
+    four = frame({("s", "m"): {"eval_after_200": np.full(4, 500.0)}}, cap=500.0)
+    assert evaluate(four, [c])["lvl"].verdict == "inconclusive"  # fewer seeds than a verdict needs
 
 
 def test_slope_and_slope_difference():
@@ -196,15 +250,17 @@ def test_slope_and_slope_difference():
     assert evaluate(same, [diff])["diff"].verdict == "not reproduced"
 
 
-def test_spread_is_brown_forsythe():
+def test_spread_is_a_permutation_test_of_the_sd_ratio():
     tight = np.array([500.0, 499, 500, 498, 500, 500])
     wide = np.array([500.0, 200, 350, 100, 480, 60])
     df = frame({("s", "m"): {"final_eval": tight}, ("s", "b"): {"final_eval": wide}})
-    c = claim("var", kind="spread", metric="final_eval", direction="less", margin=25.0)
+    c = claim("var", kind="spread", metric="final_eval", direction="less", margin=1.25)
     r = evaluate(df, [c])["var"]
-    da, db = np.abs(tight - np.median(tight)), np.abs(wide - np.median(wide))
-    assert math.isclose(r.main.p_for, st.ttest_ind(da, db, equal_var=False, alternative="less").pvalue)
+    assert math.isclose(r.main.difference, tight.std(ddof=1) / wide.std(ddof=1))
+    assert r.main.p_for == resampling.sd_ratio(tight, wide, 1 / 1.25)[1] and r.main.bounds == (0.8,)
     assert r.verdict == "reproduced"
+    same = frame({("s", "m"): {"final_eval": wide[::-1] + 3}, ("s", "b"): {"final_eval": wide}})
+    assert evaluate(same, [c])["var"].verdict != "reproduced"
 
 
 def test_censored_episodes_to_solved():
@@ -213,8 +269,45 @@ def test_censored_episodes_to_solved():
     df = frame({("s", "m"): {"episodes_to_solved": fast}, ("s", "b"): {"episodes_to_solved": never}})
     c = claim("ep", metric="episodes_to_solved", direction="less")
     r = evaluate(df, [c])["ep"]
-    assert r.main.test == "mann-whitney" and r.main.poi == 1.0 and r.verdict == "reproduced"
-    assert "reached 5/5 vs 0/5" in r.detail
+    assert r.main.test == "permutation (PoI)" and r.main.poi == 1.0 and r.verdict == "reproduced"
+    assert math.isclose(r.main.p_for, 1 / 252)  # the one split of 10 seeds that puts every fast run first
+    assert "reached 5/5 vs 0/5" in r.detail and C.verdict_markdown([r]).count("PoI = 1") == 1
+    nobody = frame({("s", "m"): {"episodes_to_solved": never}, ("s", "b"): {"episodes_to_solved": never}})
+    assert evaluate(nobody, [c])["ep"].verdict == "inconclusive"
+
+
+def test_seeds_needed_is_per_arm_at_the_margin_and_names_its_verdict():
+    rng = np.random.default_rng(3)
+    a, b = 440 + 40 * rng.standard_normal(5), 400 + 40 * rng.standard_normal(5)
+    r = evaluate(frame({("s", "m"): {"final": a}, ("s", "b"): {"final": b}}), [claim("n", margin=25.0)])["n"]
+    assert r.verdict == "inconclusive" and r.seeds_verdict == pointed_verdict("superiority", a.mean() - b.mean(), 25)
+    sd = math.sqrt(a.var(ddof=1) + b.var(ddof=1))
+    z = st.norm.ppf(1 - 0.05) + st.norm.ppf(0.8)
+    assert r.seeds_needed == max(5, math.ceil((z * sd / 25.0) ** 2))  # one margin beyond the boundary
+    text = C.verdict_markdown([r])
+    assert f"~{int(r.seeds_needed)} seeds per arm for {r.seeds_verdict}" in text
+    # a tiny margin against a wide spread: no plan above the cap, said in words
+    wide = evaluate(frame({("s", "m"): {"final": a * 0 + 400 + 300 * rng.standard_normal(5)},
+                           ("s", "b"): {"final": 400 + 300 * rng.standard_normal(5)}}), [claim("n", margin=1.0)])["n"]
+    words = C.verdict_markdown([wide])
+    assert math.isnan(wide.seeds_needed) and "not reachable below 1000 seeds per arm" in words
+    assert "inf" not in words and "e+" not in words
+
+
+def test_slope_seeds_needed_count_seeds_per_setting_not_points():
+    settings = ("t1", "t2", "t3")
+    rng = np.random.default_rng(4)
+    spec = {(s, "m"): {"auc": 400 - 20 * i + 60 * rng.standard_normal(5)} for i, s in enumerate(settings)}
+    c = claim("sl", kind="slope", settings=settings, baselines=(), metric="auc", direction="less", margin=25.0)
+    r = evaluate(frame(spec), [c])["sl"]
+    x = np.repeat(np.arange(3.0), 5)
+    y = np.concatenate([spec[(s, "m")]["auc"] for s in settings])
+    fit = st.linregress(x, y)
+    resid_sd = math.sqrt(np.sum((y - fit.intercept - fit.slope * x) ** 2) / (y.size - 2))
+    per_setting = resid_sd / math.sqrt(2.0)  # positions 0, 1, 2: sum of squares 2 per seed of each setting
+    z = st.norm.ppf(1 - 0.05) + st.norm.ppf(0.8)
+    assert r.verdict == "inconclusive"
+    assert r.seeds_needed == max(5, math.ceil((z * per_setting / 25.0) ** 2))
 
 
 def test_at_least_rule():

@@ -171,7 +171,7 @@ def test_adaptive_seeds_end_to_end(tmp_path):
             got = records[(records["setting"] == setting) & (records["method"] == method)]["seed"]
             assert set(got) >= set(range(r["seeds"])), arm
     report = (run_dir / "report" / "report.md").read_text()
-    assert "pocock alpha spending" in report and "| decided |" in report
+    assert "pocock-type spending function" in report and "| decided |" in report
     again = cli("run", "sparse_reward", "--resume", str(run_dir), "--num-cpus", "2", "--no-report")
     assert again.returncode == 0, again.stdout + again.stderr
     assert "round 1/2: 15 arms at 2 seeds, 0 trials to run" in again.stdout
@@ -279,3 +279,25 @@ def test_output_into_a_closed_pipe_is_quiet():
     proc.stdout.close()
     err = proc.stderr.read()
     assert proc.wait(timeout=120) == 0 and b"Traceback" not in err, err
+
+
+def test_validate_stats_prints_error_rates_with_intervals(tmp_path):
+    """The referee's command, tiny: synthetic nulls and a stored per-seed table (two arms of CartPole)."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    rows = [{"setting": "cartpole", "method": m, "seed": i, "jump_start": mean + rng.normal(0, 20),
+             "final_eval": min(500.0, mean + 60 + rng.normal(0, 40)), "return_cap": 500.0}
+            for m, mean in (("rlbnk_switch", 300.0), ("ppo", 250.0)) for i in range(5)]
+    path = tmp_path / "run" / "per_seed.csv"
+    path.parent.mkdir()
+    pd.DataFrame(rows).to_csv(path, index=False)
+    out = cli("validate-stats", "--quick", "--reps", "6", "--workers", "1", "--per-seed", str(path),
+              "--out", str(tmp_path / "v.md"))
+    assert out.returncode == 0, out.stdout + out.stderr
+    text = (tmp_path / "v.md").read_text()
+    assert '| normal | boundary | pocock | 0.' in text and "| capped | near-cap |" in text
+    assert "normal (run), per-seed values resampled" in text and "fig7-cartpole-switch-jumpstart" in text  # the 5 vs 5 splits
+    assert "[0.000, " in text  # Clopper-Pearson intervals
+    bad = cli("validate-stats", "--quick", "--per-seed", str(tmp_path / "missing.csv"))
+    assert bad.returncode == 2 and "cannot be read" in bad.stderr and "Traceback" not in bad.stderr

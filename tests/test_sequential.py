@@ -1,8 +1,9 @@
-"""Adaptive seeds keep their error rates: simulations of the looks on synthetic per-seed tables.
+"""Adaptive seeds keep their error rates: the CI part of ``python -m suites validate-stats``.
 
 The procedure simulated is the one the runner and the report use
-(:func:`suites.analysis.claims.sequential_claims`): looks at 5, 10, ..., 30 seeds, Pocock or
-O'Brien-Fleming alpha spending, Holm within the family for and against the claims.
+(:func:`suites.analysis.claims.sequential_claims`): looks at 5, 10, ..., 30 seeds, Pocock-type or
+O'Brien-Fleming-type spending increments (a union bound over looks), Holm within the family for and
+against the claims, on the synthetic family of every claim kind of :mod:`suites.analysis.claims.simulate`.
 """
 
 import math
@@ -12,50 +13,13 @@ import pandas as pd
 import pytest
 
 from suites.analysis.claims import sequential_claims
-from suites.analysis.claims.spending import increments, looks, spent
+from suites.analysis.claims import simulate as S
+from suites.analysis.claims.spending import fractions, increments, looks, spent
 from suites.definition.claims import Claim
 
 ALPHA = 0.05
 PLANNED = looks(5, 30)
-REPLICATIONS = 2000
-SD = 20.0
-MARGIN = 25.0
-
-
-def claim(i, **kw) -> Claim:
-    base = dict(id=f"sim-{i}", text="synthetic", section="-", figure="-", kind="compare", hypothesis="superiority",
-                metric="final", direction="greater", settings=(f"s{i}",), methods=("m",), baselines=("b",),
-                margin=MARGIN)
-    return Claim(**{**base, **kw})
-
-
-# One family as the registry has them: superiority, non-inferiority, equivalence and an
-# "almost all" claim (4 of 5 settings); `shift[setting]` is the true mean of m minus that of b.
-FAMILY = [claim(0), claim(1), claim(2), claim(3, hypothesis="noninferiority"), claim(4, hypothesis="equivalence"),
-          claim(5, settings=tuple(f"s5_{j}" for j in range(5)), at_least=4)]
-SETTINGS = [s for c in FAMILY for s in c.settings]
-
-
-ARMS = [(s, m) for s in SETTINGS for m in ("m", "b")]
-
-
-def table(rng, shift: dict) -> pd.DataFrame:
-    n = PLANNED[-1]
-    means = np.array([100.0 + (shift[s] if m == "m" else 0.0) for s, m in ARMS])
-    return pd.DataFrame({"setting": np.repeat([s for s, _ in ARMS], n), "method": np.repeat([m for _, m in ARMS], n),
-                         "seed": np.tile(np.arange(n), len(ARMS)),
-                         "final": rng.normal(np.repeat(means, n), SD)})
-
-
-def simulate(shift: dict, rule: str = "pocock", reps: int = REPLICATIONS, seed: int = 0):
-    """Per replication: the verdict of every claim and the seeds it used."""
-    rng = np.random.default_rng(seed)
-    verdicts, seeds = [], []
-    for _ in range(reps):
-        results, _ = sequential_claims(table(rng, shift), FAMILY, PLANNED, rule, n_boot=0)
-        verdicts.append([r.verdict for r in results])
-        seeds.append([r.seeds if r.seeds is not None else PLANNED[-1] for r in results])
-    return np.array(verdicts), np.array(seeds)
+REPLICATIONS = 200
 
 
 def test_looks_and_spending():
@@ -64,61 +28,117 @@ def test_looks_and_spending():
     for rule in ("pocock", "obrien-fleming"):
         inc = increments(ALPHA, PLANNED, rule)
         assert math.isclose(sum(inc), ALPHA) and all(x > 0 for x in inc)
+        assert fractions(ALPHA, PLANNED, rule) == pytest.approx(inc)
     assert math.isclose(spent(1 / 6, ALPHA, "pocock"), ALPHA * math.log(1 + (math.e - 1) / 6))
     assert spent(1 / 6, ALPHA, "obrien-fleming") < 1e-5 < spent(1 / 6, ALPHA, "pocock")
     with pytest.raises(ValueError):
         looks(1, 30)
 
 
-# Null for "reproduced": every claim false at its boundary (superiority: no difference;
-# non-inferiority: worse by exactly the margin; equivalence: off by exactly the margin).
-NULL_FOR = {s: 0.0 for s in SETTINGS} | {"s3": -MARGIN, "s4": MARGIN}
-# Null for "not reproduced": every claim true at the boundary of the test against it
-# (superiority: better by exactly the margin; non-inferiority: worse by exactly the margin;
-# equivalence: off by exactly the margin, the boundary of both of its tests).
-NULL_AGAINST = {s: MARGIN for s in SETTINGS} | {"s3": -MARGIN, "s4": MARGIN}
-
-
 @pytest.mark.parametrize("rule", ["pocock", "obrien-fleming"])
-def test_family_wise_false_reproduced_rate_is_at_most_alpha(rule):
-    verdicts, _ = simulate(NULL_FOR, rule)
-    rate = float(np.mean((verdicts == "reproduced").any(axis=1)))
-    print(f"{rule}: family-wise false 'reproduced' rate {rate:.4f} over {REPLICATIONS} null replications")
-    assert rate <= ALPHA
+def test_a_raised_cap_spends_only_the_alpha_left(rule):
+    old, new = looks(5, 15), looks(5, 30)
+    for after in (1, 2):
+        share = fractions(ALPHA, new, rule, [{"from": 15, "to": 30, "looks_before": old, "after_look": after}])
+        assert len(share) == len(new) and math.isclose(sum(share), ALPHA)
+        assert share[:after] == pytest.approx(increments(ALPHA, old, rule)[:after])  # the looks taken keep theirs
+        rest = increments(ALPHA, new, rule)[after:]
+        assert share[after:] == pytest.approx([x / sum(rest) * (ALPHA - sum(share[:after])) for x in rest])
+    # a run raised after its last look (as an older version allowed) has nothing left to spend
+    share = fractions(ALPHA, new, rule, [{"from": 15, "to": 30, "looks_before": old}])
+    assert share[:3] == pytest.approx(increments(ALPHA, old, rule)) and share[3:] == [0.0, 0.0, 0.0]
 
 
-def test_family_wise_false_not_reproduced_rate_is_at_most_alpha():
-    verdicts, _ = simulate(NULL_AGAINST)
-    rate = float(np.mean((verdicts == "not reproduced").any(axis=1)))
-    print(f"family-wise false 'not reproduced' rate {rate:.4f} over {REPLICATIONS} replications")
-    assert rate <= ALPHA
+@pytest.mark.parametrize("dist,rule", [("normal", "pocock"), ("capped", "pocock"), ("capped", "obrien-fleming"),
+                                       ("t3", "pocock")])
+def test_family_wise_false_rates_on_every_boundary(dist, rule):
+    verdicts, _ = S.run(S.arms_of(dist, "boundary"), S.FAMILY, REPLICATIONS, rule, seed=1,
+                        cap=S.CAP if dist == "capped" else None)
+    rates = S.family_rates(verdicts, S.FAMILY, "boundary")
+    print(dist, rule, {k: str(v) for k, v in rates.items()})
+    assert rates["reproduced"].value <= ALPHA and rates["not reproduced"].value <= ALPHA
+
+
+def test_capped_arms_identical():
+    verdicts, _ = S.run(S.arms_of("capped", "identical"), S.FAMILY, REPLICATIONS, seed=2, cap=S.CAP)
+    rates = S.family_rates(verdicts, S.FAMILY, "identical")
+    print({k: str(v) for k, v in rates.items()})
+    assert rates["reproduced"].value <= ALPHA and rates["not reproduced"].value <= ALPHA
+
+
+def test_near_the_cap_an_improvement_that_matters_is_not_refuted():
+    rates = S.near_cap(REPLICATIONS, "pocock", seed=3)
+    print({k: str(v) for k, v in rates.items()})
+    assert rates["not reproduced"].value <= ALPHA
 
 
 def test_looking_every_round_at_full_alpha_would_inflate_the_error():
     """Why spending is needed: the same looks, each at the full alpha (no spending)."""
-    rng = np.random.default_rng(1)
+    claims = [S._claim(f"superiority-{i}", settings=(f"s{i}",)) for i in range(4)]
+    arms = {(f"s{i}", m): S.Arm("normal", S.BASE + (S.MARGIN if m == "m" else 0.0)) for i in range(4) for m in "mb"}
+    rng = np.random.default_rng(4)
     false = 0
-    for _ in range(500):
-        t = table(rng, NULL_FOR)
+    reps = 150
+    for _ in range(reps):
+        t = S.table(rng, arms)
         hit = False
-        for n in PLANNED:  # six independent-looking fixed-sample analyses, stop at the first win
-            results, _ = sequential_claims(t[t["seed"] < n], FAMILY, [n], "pocock", n_boot=0)
+        for n in PLANNED:  # six fixed-sample analyses, stop at the first win
+            results, _ = sequential_claims(t[t["seed"] < n], claims, [n], "pocock", n_boot=0)
             hit = hit or any(r.verdict == "reproduced" for r in results)
         false += hit
-    print(f"six looks at the full alpha each: false 'reproduced' rate {false / 500:.4f} over 500 null replications")
-    assert false / 500 > ALPHA
+    print(f"six looks at the full alpha each: false 'reproduced' rate {false / reps:.4f} over {reps} replications")
+    assert false / reps > ALPHA
 
 
-def test_power_and_early_stopping_with_a_true_effect():
-    # a true improvement of 1.5 standard deviations (30, above the margin of 25) on every
-    # superiority test; non-inferiority and equivalence hold with no difference at all
-    shift = {s: 1.5 * SD for s in SETTINGS} | {"s3": 0.0, "s4": 0.0}
-    verdicts, seeds = simulate(shift, reps=1000, seed=2)
-    power = (verdicts == "reproduced").mean(axis=0)
-    wrong = float(np.mean((verdicts == "not reproduced").any(axis=1)))
-    print("power per claim:", dict(zip([c.id for c in FAMILY], power.round(3))),
-          "mean seeds per claim:", dict(zip([c.id for c in FAMILY], seeds.mean(axis=0).round(1))),
-          f"any false 'not reproduced': {wrong:.4f}")
-    assert power.min() >= 0.8
-    assert seeds.mean() < PLANNED[-1]  # decided before the cap on average: rounds were saved
-    assert wrong <= ALPHA
+def test_power_grows_with_the_effect_and_early_stopping_saves_seeds():
+    one, seeds = S.run(S.arms_of("normal", "for"), S.FAMILY, 100, seed=5)
+    power = (one == "reproduced").mean(axis=0)
+    wrong = float(np.mean((one == "not reproduced").any(axis=1)))
+    print("power per claim:", dict(zip([c.id for c in S.FAMILY], power.round(3))),
+          "mean seeds:", dict(zip([c.id for c in S.FAMILY], seeds.mean(axis=0).round(1))), f"wrong {wrong:.3f}")
+    assert wrong <= ALPHA and seeds.mean() < PLANNED[-1]  # decided before the cap on average: rounds were saved
+    boundary, _ = S.run(S.arms_of("normal", "boundary"), S.FAMILY, 100, seed=5)
+    at_boundary = (boundary == "reproduced").mean(axis=0)
+    assert (power > at_boundary).all()
+
+
+# --------------------------------------------------------------- which tests a look freezes
+def _table(values: dict) -> pd.DataFrame:
+    rows = [{"setting": s, "method": m, "seed": i, "final": float(v)}
+            for (s, m), vals in values.items() for i, v in enumerate(vals)]
+    return pd.DataFrame(rows)
+
+
+def _c(cid, **kw) -> Claim:
+    base = dict(id=f"f-{cid}", text="t", section="-", figure="-", kind="compare", hypothesis="superiority",
+                metric="final", direction="greater", settings=("s1",), methods=("m",), baselines=("b",), margin=1.0)
+    return Claim(**{**base, **kw})
+
+
+def test_a_decided_claim_freezes_only_the_tests_it_decided():
+    rng = np.random.default_rng(6)
+    values = {("s1", "m"): 200 + rng.normal(0, 1, 10), ("s1", "b"): 100 + rng.normal(0, 1, 10),  # decided at 5 seeds
+              # undecided at 5 seeds (a difference of about 1), clear at 10
+              ("s2", "m"): [101, 99, 103, 100, 102, 110, 111, 109, 112, 110],
+              ("s2", "b"): [100, 101, 99, 102, 98, 98, 99, 100, 97, 101]}
+    either = _c("either", settings=("s1", "s2"), at_least=1)  # decided by its s1 test at look 1
+    second = _c("second", settings=("s2",))                   # shares the s2 test, still open
+    results, done = sequential_claims(_table(values), [either, second], [5, 10], "pocock", n_boot=0)
+    by = {r.claim.id: r for r in results}
+    assert by["f-either"].verdict == "reproduced" and by["f-either"].look == 0
+    assert done == 2 and by["f-second"].verdict == "reproduced" and by["f-second"].look == 1
+    assert by["f-second"].tests[0].look == 1  # computed afresh at look 2, not frozen as look 1's "inconclusive"
+
+
+def test_a_claim_tied_at_the_cap_stops_asking_for_seeds():
+    cap = np.full(10, 500.0)
+    rng = np.random.default_rng(7)  # s2: on the boundary (a difference of 25), undecided at both looks
+    values = {("s1", "m"): cap, ("s1", "b"): cap, ("s2", "m"): 325 + rng.normal(0, 20, 10),
+              ("s2", "b"): 300 + rng.normal(0, 20, 10)}
+    table = _table(values).assign(return_cap=500.0)
+    table = table[~((table["setting"] == "s1") & (table["seed"] >= 5))]  # the tied arms stopped at 5 seeds
+    tied, other = _c("tied", metric="final"), _c("other", settings=("s2",), margin=25.0)
+    results, done = sequential_claims(table, [tied, other], [5, 10], "pocock", n_boot=0)
+    by = {r.claim.id: r for r in results}
+    assert by["f-tied"].verdict == "tied at the cap" and by["f-tied"].look == 0
+    assert by["f-other"].verdict == "inconclusive" and done == 2  # look 2 went ahead without the tied arms

@@ -23,11 +23,14 @@ def checkpoint_metric(checkpoints: pd.DataFrame, after: int, name: str) -> pd.Da
     return at.groupby(["method", "seed"], sort=True)["true_return"].mean().rename(name).reset_index()
 
 
-def per_seed_table(records: pd.DataFrame, settings: list[dict], solved: dict[str, float]) -> pd.DataFrame:
+def per_seed_table(records: pd.DataFrame, settings: list[dict], solved: dict[str, float],
+                   caps: dict[str, float | None] | None = None) -> pd.DataFrame:
     """``settings``: the manifest's suite settings (``name``, ``task``, ``noise``, ...); ``solved``:
-    the solved return per task name."""
+    the solved return per task name; ``caps``: the largest return per task name (None: no ceiling),
+    the ``return_cap`` column the claims read to tell a tie at the cap."""
     parts = []
     for setting in settings:
+        start = len(parts)
         name = setting["name"]
         checkpoints = checkpoint_rows(records, name)
         learners = per_seed_metrics(training_rows(records, name), solved[setting["task"]], checkpoints)
@@ -39,6 +42,8 @@ def per_seed_table(records: pd.DataFrame, settings: list[dict], solved: dict[str
         parts += [learners, per_seed_evals(fixed_policy_rows(records, name))]
         if setting.get("noise"):
             parts.append(per_seed_evals(noise_rows(records, setting)))
+        cap = (caps or {}).get(setting["task"])
+        parts[start:] = [p.assign(return_cap=float("nan") if cap is None else float(cap)) for p in parts[start:]]
     parts = [p for p in parts if not p.empty]
     if not parts:
         return pd.DataFrame(columns=["setting", "method", "seed"])

@@ -15,6 +15,7 @@ import pandas as pd
 
 from suites.analysis import sensitivity
 from suites.analysis.claims import VERDICTS, evaluate_claims, results_frame, sequential_claims, verdict_markdown
+from suites.analysis.claims.forest import forest_figure
 from suites.analysis.claims.variants import with_variants
 from suites.analysis.figures import SMOOTH, group_figure, label, method_colors
 from suites.analysis.html import markdown_to_html
@@ -147,32 +148,44 @@ def claim_results(table: pd.DataFrame, manifest: dict, claims: list, tasks: dict
     claims = with_variants(claims, manifest["suite"]["settings"], tasks)
     adaptive = manifest.get("adaptive")
     if adaptive:
-        return sequential_claims(table, claims, adaptive["looks"], adaptive["spending"])[0]
+        return sequential_claims(table, claims, adaptive["looks"], adaptive["spending"],
+                                 raised=manifest.get("cap_raised") or [])[0]
     return evaluate_claims(table, claims)
 
 
-def claims_lines(results: list, manifest: dict) -> list[str]:
+def claims_lines(results: list, manifest: dict, forest: str | None = None) -> list[str]:
     ran = [r for r in results if r.verdict != "not run"]
     adaptive = manifest.get("adaptive")
     counts = ", ".join(f"{sum(r.verdict == v for r in ran)} {v}" for v in VERDICTS if v != "not run")
     how = ("Each claim of the paper's section 5 (`suites/config/claims.toml`) is tested as its sentence reads: "
-           "superiority for 'outperforms', non-inferiority with a margin for 'at least as well' and 'near "
-           "optimal', TOST for 'comparable', a slope difference for 'less influenced', and a stated count of "
-           "tests for 'almost all'. Each claim names its protocol: the training curve (sampling policy) for "
-           "learning-curve claims, greedy evaluation for final policies and anything compared with a fixed "
-           "policy. Holm's correction runs within each figure twice: for the claims (reproduced) and against them "
-           "(not reproduced), at the same level, so both verdicts carry the same error rate.")
+           "superiority by more than a margin for 'outperforms' (the same margin decides both verdicts), "
+           "non-inferiority with a margin for 'at least as well' and 'near optimal' (the median seed, sign test), "
+           "TOST for 'comparable', a slope difference for 'less influenced', an SD ratio for 'smaller variance', "
+           "and a stated count of tests for 'almost all'. The tests are exact or resampling tests that hold on "
+           "bounded, tied and skewed returns (permutation and bootstrap-t for means); none decides from fewer "
+           "than 5 seeds an arm or from a zero standard error, and a test whose arms all sit at the task's "
+           "largest return on every seed is **tied at the cap** (the metric cannot separate them). Each claim "
+           "names its protocol: the training curve (sampling policy) for learning-curve claims, greedy "
+           "evaluation for final policies and anything compared with a fixed policy. Holm's correction runs "
+           "within each figure twice: for the claims (reproduced) and against them (not reproduced), at the "
+           "same level, so both verdicts carry the same error rate (docs/claims.md: the tests and their "
+           "simulated error rates).")
     if adaptive:
         rounds = adaptive.get("rounds") or []
-        how += (f" Seeds were added adaptively: looks at {adaptive['looks']} seeds, {adaptive['spending']} alpha "
-                f"spending (Lan-DeMets), {len(rounds)} round(s) run; a claim's verdict is the one of the look that "
-                "decided it.")
+        how += (f" Seeds were added adaptively: looks at {adaptive['looks']} seeds, each testing at its increment of "
+                f"the {adaptive['spending']}-type spending function (a union bound over looks), {len(rounds)} "
+                "round(s) run; a claim's verdict is the one of the look that decided it.")
         for raised in manifest.get("cap_raised") or []:
-            how += (f" The cap was raised on resume from {raised['from']} to {raised['to']} seeds: every look is "
-                    "replayed at the raised plan's (stricter) boundaries, as if it had been planned from the start.")
-    return ["## Claims", "", how, "",
-            f"{len(ran)} of {len(results)} claims are covered by this run: {counts}.", "",
-            verdict_markdown(ran, adaptive=bool(adaptive)) if ran else "(no claim is covered by this run)", ""]
+            how += (f" The cap was raised on resume from {raised['from']} to {raised['to']} seeds after "
+                    f"{raised.get('after_look', len(raised['looks_before']))} look(s): those looks keep their "
+                    "alpha, and the later looks share only what was left.")
+    lines = ["## Claims", "", how, "",
+             f"{len(ran)} of {len(results)} claims are covered by this run: {counts}.", ""]
+    if forest:
+        lines += [f"![Claim verdicts]({forest})", "",
+                  "Each claim's deciding test: its estimate and 95% bootstrap CI, the dashed boundary its verdicts "
+                  "are tested against, coloured by verdict; one panel per figure and unit.", ""]
+    return lines + [verdict_markdown(ran, adaptive=bool(adaptive)) if ran else "(no claim is covered by this run)", ""]
 
 
 # The README's results table: (setting, metric, row label) x methods, mean ± std over seeds.
@@ -306,10 +319,11 @@ def make_report(run_dir: Path, log=print) -> Path:
     if headline:
         (out / "headline.md").write_text(headline)
     solved = {name: t.solved_return for name, t in tasks.items()}
-    seed_table = per_seed_table(records, suite["settings"], solved)  # what the claims and cells are tested on
+    caps = {name: t.max_return for name, t in tasks.items()}
+    seed_table = per_seed_table(records, suite["settings"], solved, caps)  # what the claims and cells are tested on
     results = claim_results(seed_table, manifest, claims, tasks)
     results_frame(results).to_csv(out / "claims.csv", index=False, float_format="%.6g")
-    claims_text = claims_lines(results, manifest)
+    claims_text = claims_lines(results, manifest, forest_figure(results, out))
     if crossed:
         lines += sensitivity.section(seed_table, suite["settings"], tasks, methods, claims, out)
     at = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))

@@ -171,6 +171,9 @@ def _claim(path: Path, i: int, table, seen: set, fixed_policies: set) -> Claim:
     margin = values["margin"]
     if margin is not None and not margin > 0:
         place.fail("margin", f"must be a positive number, got {margin!r}")
+    if kind == "spread" and (margin is None or not margin > 1):
+        place.fail("margin", f"a spread claim's margin is the factor between the standard deviations that matters, "
+                   f"a number above 1 (e.g. 1.25), got {margin!r}")
     if hypothesis in ("noninferiority", "equivalence") and margin is None:
         place.fail("margin", f"a {hypothesis} claim needs a margin (in the metric's units)")
     if metric in CENSORED_METRICS:

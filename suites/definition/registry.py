@@ -162,6 +162,12 @@ class Task:
     obs_high: tuple[float, ...] | None = None
     variant_of: str = ""  # a variant of another task (CartPole-v0 of CartPole-v1): that task's fields, changed
 
+    @property
+    def max_return(self) -> float | None:
+        """The largest return an episode can have: CartPole pays 1 a step up to its step limit;
+        the PLE games have no fixed ceiling (None)."""
+        return float(self.max_episode_steps) if self.env == "cartpole" else None
+
     def physical_rank(self, actions):
         """Action indices -> their rank in the physical order (the NIW distance needs that order)."""
         import numpy as np

@@ -11,12 +11,13 @@ All rounds write one run folder; each round is a resumed run of the same plan, s
 adaptive run resumes with ``--resume`` like any other: finished seeds are kept, and the replay of
 the looks finds the round it was in.
 
-A finished adaptive run's cap can be raised on resume (``--resume RUN --max-seeds 30``), never
-lowered. Raising it makes every look stricter (each look spends less alpha, and Holm's rejections
-shrink with alpha and with a larger family), so each round of the old plan ran a subset of the arms
-the raised plan runs: the raised run tops them up and replays every look at the raised plan's
-boundaries. Its verdicts are the ones a run planned with the raised cap from the start gives; they
-replace the old plan's (reporting whichever of the two one prefers would inflate the error rate).
+An adaptive run's cap can be raised on resume (``--resume RUN --max-seeds 30``) while the run is
+still under way, never lowered, and never once its last look is taken: the looks already taken keep
+the alpha they spent and the raised plan's later looks share only what is left
+(:func:`suites.analysis.claims.spending.fractions`). A finished run has spent all of its alpha; a
+raise after seeing its verdicts would test the undecided claims again at fresh alpha (a referee's
+simulation found 0.063 false verdicts after one such raise from 10 to 30 seeds, 0.085 going on to
+60). Decide the cap before the run, or raise it before its last look.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from suites.analysis.claims import sequential_claims, undecided
+from suites.analysis.claims import VERDICTS, sequential_claims, undecided
+from suites.analysis.claims.evaluators import MIN_SEEDS
 from suites.analysis.claims.spending import SPENDING, looks
 from suites.analysis.claims.variants import with_variants
 from suites.analysis.per_seed import per_seed_table
@@ -78,11 +80,14 @@ def replay(run_dir: Path, suite: Suite, claims: list[Claim], planned: list[int],
     """(claim results, looks completed) of the run folder's records so far, seeds below ``upto`` only:
     a resumed run whose folder holds later rounds' seeds already still takes each round's look in turn."""
     records = runs.combine(run_dir)
-    solved = {name: t.solved_return for name, t in load_tasks().items()}
-    table = per_seed_table(records, settings_table(suite), solved)
+    tasks = load_tasks()
+    solved = {name: t.solved_return for name, t in tasks.items()}
+    caps = {name: t.max_return for name, t in tasks.items()}
+    table = per_seed_table(records, settings_table(suite), solved, caps)
     if upto is not None:
         table = table[table["seed"] < upto]
-    return sequential_claims(table, claims, planned, rule, n_boot=0)
+    raised = runs.read_manifest(run_dir).get("cap_raised") or []
+    return sequential_claims(table, claims, planned, rule, raised=raised, n_boot=0)
 
 
 def check_options(round_seeds: int, max_seeds: int, spending: str) -> list[int]:
@@ -100,6 +105,9 @@ def run_adaptive(suite: Suite, run_dir: Path, *, round_seeds: int = DEFAULT_ROUN
                  smoke: bool = False, resume: bool = False, log=print, **execute_kwargs) -> tuple[Path, list[str]]:
     """Run ``suite`` in rounds of seeds until its claims are decided or ``max_seeds`` is reached."""
     planned = check_options(round_seeds, max_seeds, spending)
+    if planned[0] < MIN_SEEDS:
+        log(f"note: a look at {planned[0]} seeds decides nothing (a verdict needs {MIN_SEEDS} seeds per arm); "
+            f"--round-seeds {MIN_SEEDS} or more uses every round's alpha")
     claims = covered_claims(suite)
     if not claims:
         raise RunError(f"suite {suite.name!r} covers none of the claims in suites/config/claims.toml, so "
@@ -126,7 +134,7 @@ def run_adaptive(suite: Suite, run_dir: Path, *, round_seeds: int = DEFAULT_ROUN
         _note_round(run_dir, adaptive, k, n, wanted)
         results, completed = replay(run_dir, suite, claims, planned, spending, upto=n)
         still = undecided(results)
-        counts = {v: sum(r.verdict == v for r in results) for v in ("reproduced", "not reproduced", "inconclusive")}
+        counts = {v: sum(r.verdict == v for r in results) for v in VERDICTS if v != "not run"}
         log(f"round {k + 1}: look {completed} of {len(planned)}: " + ", ".join(f"{c} {v}" for v, c in counts.items()))
         if not still or k + 1 == len(planned):
             break
@@ -152,8 +160,9 @@ def _continue_fixed_run(run_dir: Path, first_round) -> None:
 
 
 def _raise_cap(run_dir: Path, first_round) -> None:
-    """An adaptive run resumed with a higher ``--max-seeds`` goes on under the raised plan (see the
-    module's docstring for why that keeps the error rate); a lower one is refused."""
+    """An adaptive run resumed with a higher ``--max-seeds`` before its last look goes on under the
+    raised plan, its later looks spending only the alpha left (the module's docstring says why); a
+    lower cap, or a raise of a finished run, is refused."""
     manifest = runs.read_manifest(run_dir)
     before, key = manifest.get("plan") or {}, first_round.key()
     old, new = before.get("adaptive") or {}, key["adaptive"]
@@ -166,9 +175,14 @@ def _raise_cap(run_dir: Path, first_round) -> None:
     if new["max_seeds"] < old["max_seeds"]:
         raise RunError(f"--resume {run_dir} --max-seeds {new['max_seeds']}: that run's cap is {old['max_seeds']}; a "
                        "cap can be raised on resume, not lowered (a lower cap would loosen the looks already taken)")
+    taken = len((manifest.get("adaptive") or {}).get("rounds") or [])
+    if taken >= len(old["looks"]):
+        raise RunError(f"--resume {run_dir} --max-seeds {new['max_seeds']}: that run has taken all {taken} looks of its "
+                       f"cap of {old['max_seeds']} seeds and spent all of its alpha; raising the cap now would test its "
+                       "undecided claims again at fresh alpha. Start a new run with the larger --max-seeds")
     manifest["plan"] = key
     manifest.setdefault("cap_raised", []).append({"from": old["max_seeds"], "to": new["max_seeds"],
-                                                  "looks_before": old["looks"]})
+                                                  "looks_before": old["looks"], "after_look": taken})
     runs.write_manifest(run_dir, manifest)
 
 

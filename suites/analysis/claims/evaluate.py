@@ -7,8 +7,10 @@ several claims of a family counts once.
 
 :func:`sequential_claims` replays the looks of an adaptive run (:mod:`.spending`): at look ``k``
 only the seeds below ``n_k`` count, each family faces the alpha spent at that look, and whatever a
-look decides stays decided. The runner and the report call the same function on the same records,
-so they agree on every verdict.
+look decides stays decided: only the tests a look decided are frozen, so a test an open claim shares
+with a decided one is computed afresh at every later look. A claim tied at the cap stops asking for
+seeds (a non-binding stop: it never rejects, so it spends no error rate). The runner and the report
+call the same function on the same records, so they agree on every verdict.
 """
 
 from __future__ import annotations
@@ -20,10 +22,10 @@ import numpy as np
 import pandas as pd
 
 from suites.analysis import stats
-from suites.analysis.claims.evaluators import Arms, below, evaluate_element, split
-from suites.analysis.claims.hypotheses import seeds_needed
-from suites.analysis.claims.results import ClaimResult, ElementResult
-from suites.analysis.claims.spending import increments
+from suites.analysis.claims.evaluators import Arms, below, evaluate_element, split, test_margin
+from suites.analysis.claims.hypotheses import pointed_verdict, seeds_for_power
+from suites.analysis.claims.results import DECIDED, ClaimResult, ElementResult
+from suites.analysis.claims.spending import fractions
 from suites.analysis.claims.verdict import claim_verdict, test_verdict
 from suites.definition.claims import CENSORED_METRICS, Claim, load_claims
 
@@ -48,17 +50,22 @@ def _check(per_seed: pd.DataFrame) -> None:
                          f"seed={r['seed']!r}")
 
 
-def _seeds_needed(r: ElementResult, level: float) -> float:
-    if r.test == "mann-whitney":
-        if math.isnan(r.poi):
-            return math.nan
-        return min(stats.seeds_needed_poi(r.poi, level, POWER, side) for side in ("greater", "less"))
-    n = min(x for x in (r.n_method, r.n_baseline) if x) if r.n_baseline else r.n_method
-    return seeds_needed(r.element.hypothesis, r.estimate, r.se, n, r.element.margin, level, POWER)
+def _seeds_needed(r: ElementResult, level: float) -> tuple[float, str]:
+    """Seeds per arm a fixed-seed run would need for power 0.8 at one-sided ``level`` to reach the
+    verdict the estimate points to, if the truth were one margin (``effect_unit``) beyond the
+    boundary on that side, with the spread measured here; nan when that is above the cap."""
+    e = r.element
+    if r.tied or math.isnan(r.estimate):
+        return math.nan, ""
+    verdict = pointed_verdict(e.hypothesis, r.estimate, test_margin(e))
+    if e.hypothesis == "equivalence" and verdict == "not reproduced":
+        level /= 2  # its test against is Bonferroni over two sides
+    n = seeds_for_power(r.effect_unit, r.sd_unit, level, POWER)
+    return (float(n) if n is not None else math.nan), verdict
 
 
-def _family(arms: Arms, claims: list[Claim], level: float, state: State, look: int | None, n_boot: int,
-            seed: int) -> list[ClaimResult]:
+def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: State, look: int | None,
+            n_boot: int, seed: int) -> list[ClaimResult]:
     # Every test of the family keeps its place at every look (so m never shrinks): a decided test
     # by its verdict (p 0 where it was rejected, 1 elsewhere), a test no open claim needs any more
     # as p 1, the others freshly computed on this look's seeds
@@ -92,9 +99,10 @@ def _family(arms: Arms, claims: list[Claim], level: float, state: State, look: i
             continue
         r = fresh[k]
         r.p_for_adj, r.p_against_adj, r.level = float(a), float(b), level
-        r.verdict = "not run" if r.missing else test_verdict(r.p_for_adj, r.p_against_adj, level)
-        r.look = look if r.verdict in ("reproduced", "not reproduced") else None
-        r.seeds_needed = _seeds_needed(r, level / m) if r.verdict == "inconclusive" else math.nan
+        r.verdict = "not run" if r.missing else test_verdict(r.p_for_adj, r.p_against_adj, level, r.tied)
+        r.look = look if r.verdict in DECIDED else None
+        if r.verdict == "inconclusive":
+            r.seeds_needed, r.seeds_verdict = _seeds_needed(r, alpha / m)
 
     out = []
     for c in claims:
@@ -106,9 +114,11 @@ def _family(arms: Arms, claims: list[Claim], level: float, state: State, look: i
         verdict = claim_verdict(verdicts, c.required)
         res = ClaimResult(c, own, verdict, _detail(c, own))
         if verdict == "inconclusive":
-            needed = sorted(t.seeds_needed for t in own if t.verdict == "inconclusive")
-            still = c.required - verdicts.count("reproduced")  # the tests still to win
-            res.seeds_needed = needed[min(still, len(needed)) - 1] if needed else math.nan
+            open_tests = [t for t in own if t.verdict == "inconclusive"]
+            pointed = [t.seeds_verdict or "inconclusive" if t.verdict == "inconclusive" else t.verdict for t in own]
+            res.seeds_verdict = claim_verdict(pointed, c.required)
+            needed = [t.seeds_needed for t in open_tests]
+            res.seeds_needed = max(needed) if needed and not any(math.isnan(x) for x in needed) else math.nan
         elif verdict == "not run":
             res.detail = "; ".join(f"{t.element.label}: {t.missing}" for t in own if t.missing)
         out.append(res)
@@ -162,7 +172,7 @@ def _look(arms: Arms, claims, state: State, level_of, look: int | None, n_boot: 
                 ran.append(c)
         if ran:
             alpha = min(c.alpha for c in ran)
-            for r in _family(arms, ran, level_of(alpha), state, look, n_boot, seed):
+            for r in _family(arms, ran, level_of(alpha), alpha, state, look, n_boot, seed):
                 results[r.claim.id] = r
     return [results[c.id] for c in claims]
 
@@ -187,15 +197,23 @@ def seeds_per_arm(arms: Arms, c: Claim) -> int:
 
 
 def sequential_claims(per_seed: pd.DataFrame, claims: list[Claim], planned: list[int], rule: str, *,
-                      n_boot: int = 2000, seed: int = 0) -> tuple[list[ClaimResult], int]:
+                      raised: list[dict] | None = None, n_boot: int = 2000,
+                      seed: int = 0) -> tuple[list[ClaimResult], int]:
     """Replay the looks of an adaptive run; returns (results, looks completed).
 
     Look ``k`` happens once every arm of every claim still undecided has its ``planned[k]`` seeds
     (seeds 0 .. planned[k] - 1); the replay stops at the first look the run has not reached yet.
     Claims decided at a look carry ``look`` and ``seeds``; claims still undecided after the last
-    planned look have ``cap_reached``.
+    planned look have ``cap_reached``. ``raised``: the manifest's record of caps raised during the
+    run (:func:`suites.analysis.claims.spending.fractions`), whose looks spend only what was left.
     """
     _check(per_seed)
+    schedules: dict[float, list[float]] = {}
+
+    def level(alpha: float, k: int) -> float:
+        if alpha not in schedules:
+            schedules[alpha] = fractions(alpha, planned, rule, raised or [])
+        return schedules[alpha][k]
     state, results, done = State(), [], 0
     everything = split(per_seed)
     for k, n in enumerate(planned):
@@ -204,16 +222,14 @@ def sequential_claims(per_seed: pd.DataFrame, claims: list[Claim], planned: list
         covered = [c for c in open_claims if not _missing_data(arms, c)]
         if k > 0 and any(seeds_per_arm(arms, c) < n for c in covered):
             break
-        results = _look(arms, claims, state, lambda alpha, k=k: increments(alpha, planned, rule)[k], k, n_boot, seed)
+        results = _look(arms, claims, state, lambda alpha, k=k: level(alpha, k), k, n_boot, seed)
         done = k + 1
         for r in results:
             for t in r.tests:
-                if t.verdict in ("reproduced", "not reproduced"):
-                    state.tests.setdefault(t.element.key, t)
-            if r.verdict in ("reproduced", "not reproduced") and r.claim.id not in state.claims:
+                if t.verdict in DECIDED:
+                    state.tests.setdefault(t.element.key, t)  # only what this look decided is frozen
+            if r.verdict in DECIDED + ("tied at the cap",) and r.claim.id not in state.claims:
                 r.look, r.seeds = k, n
-                for t in r.tests:
-                    state.tests.setdefault(t.element.key, t)
                 state.claims[r.claim.id] = r
         if all(r.verdict != "inconclusive" for r in results):
             break

@@ -6,6 +6,7 @@ import math
 
 import pandas as pd
 
+from suites.analysis.claims.hypotheses import SEEDS_CAP
 from suites.analysis.claims.results import ClaimResult
 from suites.analysis.tables import markdown_table
 
@@ -43,10 +44,11 @@ def effect(r: ClaimResult) -> str:
     t = r.main
     if r.verdict == "not run" or t is None:
         return "n/a"
-    label = {"mean": "Δ", "median": "Δmedian", "slope": "slope", "slope difference": "Δslope",
-             "spread": "Δ mean abs. deviation"}[t.center]
-    text = f"{label} = {_fmt(t.difference, True)}"
-    if not math.isnan(t.poi):
+    label = {"mean": "Δ", "median": "median − level", "slope": "slope", "slope difference": "Δslope",
+             "sd ratio": "SD ratio", "poi": "PoI"}[t.center]
+    unsigned = t.center in ("sd ratio", "poi")
+    text = f"{label} = {_fmt(t.difference, not unsigned, digits=3 if unsigned else 4)}"
+    if not math.isnan(t.poi) and t.center != "poi":
         text += f" (PoI {_fmt(t.poi, digits=3)})"
     if len(r.tests) > 1:
         text += f" [{t.element.label}]"
@@ -57,16 +59,28 @@ def ci(r: ClaimResult) -> str:
     t = r.main
     if t is None or math.isnan(t.ci[0]):
         return "n/a"
-    prefix = "PoI " if t.center == "median" else ""
-    return f"{prefix}[{_fmt(t.ci[0])}, {_fmt(t.ci[1])}]"
+    return f"[{_fmt(t.ci[0])}, {_fmt(t.ci[1])}]"
+
+
+def seeds_words(r: ClaimResult) -> str:
+    """What more seeds would do for an undecided claim, in words (never inf, never 1e+06)."""
+    if r.verdict != "inconclusive":
+        return ""
+    if not r.seeds_verdict or r.seeds_verdict == "inconclusive":
+        return "no seed count planned (its tests point different ways)" if r.seeds_verdict else \
+            "no seed count planned (no spread or margin measured)"
+    if math.isnan(r.seeds_needed):
+        return f"{r.seeds_verdict} not reachable below {SEEDS_CAP} seeds per arm"
+    return f"~{int(r.seeds_needed)} seeds per arm for {r.seeds_verdict}"
 
 
 def decided(r: ClaimResult) -> str:
     if r.verdict == "inconclusive":
-        needed = _fmt(r.seeds_needed, digits=6)
-        return ("cap reached; " if r.cap_reached else "") + f"needs ~{needed} seeds"
+        return ("cap reached; " if r.cap_reached else "") + seeds_words(r)
     if r.look is not None:
         return f"round {r.look + 1} ({r.seeds} seeds)"
+    if r.verdict == "tied at the cap":
+        return r.main.note if r.main is not None and r.main.note else ""
     return ""
 
 
@@ -92,7 +106,7 @@ def results_frame(results: list[ClaimResult]) -> pd.DataFrame:
         base = dict(id=c.id, section=c.section, figure=c.figure, kind=c.kind, hypothesis=c.hypothesis,
                     metric=c.metric, protocol=c.protocol, margin=c.margin, required=c.required,
                     claim_verdict=r.verdict, claim_look=r.look, claim_seeds=r.seeds, cap_reached=r.cap_reached,
-                    claim_seeds_needed=r.seeds_needed)
+                    claim_seeds_needed=r.seeds_needed, claim_seeds_verdict=r.seeds_verdict)
         if not r.tests:
             rows.append({**base, "detail": r.detail})
         for t in r.tests:
@@ -104,6 +118,7 @@ def results_frame(results: list[ClaimResult]) -> pd.DataFrame:
                          "ci_low": t.ci[0], "ci_high": t.ci[1], "poi": t.poi, "p_for": t.p_for,
                          "p_against": t.p_against, "p_for_holm": t.p_for_adj, "p_against_holm": t.p_against_adj,
                          "level": t.level, "verdict": t.verdict, "look": t.look, "seeds_needed": t.seeds_needed,
+                         "seeds_verdict": t.seeds_verdict, "bounds": " ".join(f"{b:g}" for b in t.bounds),
                          "detail": t.note or t.missing})
     return pd.DataFrame(rows)
 

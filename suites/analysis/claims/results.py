@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 
 from suites.definition.claims import Claim, Element
 
-VERDICTS = ("reproduced", "not reproduced", "inconclusive", "not run")
+VERDICTS = ("reproduced", "not reproduced", "tied at the cap", "inconclusive", "not run")
+DECIDED = ("reproduced", "not reproduced")  # the verdicts a test decides at a stated error rate
 
 
 @dataclass
@@ -21,7 +22,7 @@ class ElementResult:
     element: Element
     n_method: int = 0
     n_baseline: int = 0
-    center: str = "mean"              # mean | median | slope | slope difference | spread
+    center: str = "mean"              # mean | median | slope | slope difference | sd ratio | poi
     mean_method: float = math.nan
     mean_baseline: float = math.nan
     difference: float = math.nan
@@ -35,9 +36,15 @@ class ElementResult:
     p_against_adj: float = math.nan
     level: float = math.nan           # the level this test faced (alpha, or the look's spent alpha)
     verdict: str = "inconclusive"
-    seeds_needed: float = math.nan
+    seeds_needed: float = math.nan    # per arm, for a fixed-seed run to reach `seeds_verdict` (nan: none below the cap)
+    seeds_verdict: str = ""           # the verdict those seeds would reach with power 0.8
     missing: str = ""                 # why it could not run ("" when it ran)
-    test: str = "welch"               # welch | one-sample t | ols slope | slope difference | brown-forsythe | mann-whitney
+    test: str = "permutation"         # permutation | sign test | permutation (slope | slope difference | SD ratio | PoI)
+    bounds: tuple = ()                # the tests' boundaries, in the units of `difference`
+    null_value: float = 0.0           # "no effect" in those units (0; 0.5 for a PoI; 1 for a ratio)
+    sd_unit: float = math.nan         # the statistic's standard error times sqrt(seeds per arm)
+    effect_unit: float = math.nan     # the effect "seeds needed" plans for: one margin beyond the boundary
+    tied: bool = False                # every value of every arm at the task's largest return
     look: int | None = None           # the look (0-based round) at which it was decided
     note: str = ""
 
@@ -49,6 +56,7 @@ class ClaimResult:
     verdict: str = "not run"
     detail: str = ""
     seeds_needed: float = math.nan
+    seeds_verdict: str = ""
     look: int | None = None           # the round at which the verdict was reached (adaptive runs)
     seeds: int | None = None          # seeds per arm at that round
     cap_reached: bool = False

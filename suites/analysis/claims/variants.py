@@ -55,7 +55,7 @@ def with_variants(claims: list[Claim], settings: list[dict], tasks: dict) -> lis
             out.append(dataclasses.replace(
                 claim, id=f"{family}@{where}-{rest}", text=f"[{where}] {claim.text}",
                 settings=tuple(m["name"] for m in mapped),
-                margin=None if claim.margin is None else claim.margin * scale, value=value,
+                margin=None if claim.margin is None or claim.kind == "spread" else claim.margin * scale, value=value,
                 note=(claim.note + " " if claim.note else "") + (f"Margins and levels x {scale:g} (the step limit "
                                                                   f"{task.max_episode_steps})." if scale != 1.0 else "")))
     return out

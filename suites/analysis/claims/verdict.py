@@ -6,9 +6,14 @@ level: the verdicts are symmetric), else **inconclusive**. The level is the clai
 adaptive run the alpha spent at that look (:mod:`.spending`). Should both hold (a superiority
 smaller than the margin, measured very precisely), the claim's own sentence wins: reproduced.
 
+A test whose arms all sit at the task's largest return on every seed is **tied at the cap**: it
+makes no test (its p-values never reject) and says why. The metric cannot separate the methods
+there, so neither verdict would be evidence.
+
 A claim over ``n`` tests holds when at least ``k = at_least`` of them are reproduced (default all
 ``n``) and fails as soon as more than ``n - k`` are not reproduced (``k`` can no longer be reached);
-a test that could not run makes the claim "not run".
+it is tied at the cap when its ties alone leave fewer than ``k`` tests that could still be
+reproduced; a test that could not run makes the claim "not run".
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ from __future__ import annotations
 import math
 
 
-def test_verdict(p_for_adj: float, p_against_adj: float, level: float) -> str:
+def test_verdict(p_for_adj: float, p_against_adj: float, level: float, tied: bool = False) -> str:
+    if tied:
+        return "tied at the cap"
     if not math.isnan(p_for_adj) and p_for_adj <= level:
         return "reproduced"
     if not math.isnan(p_against_adj) and p_against_adj <= level:
@@ -32,6 +39,8 @@ def claim_verdict(verdicts: list[str], required: int) -> str:
         return "reproduced"
     if verdicts.count("not reproduced") > n - required:
         return "not reproduced"
+    if verdicts.count("reproduced") + verdicts.count("inconclusive") < required:
+        return "tied at the cap"
     return "inconclusive"
 
 

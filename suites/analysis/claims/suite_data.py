@@ -1,0 +1,57 @@
+"""The suite's own per-seed metrics for the validation: published per-seed tables, split by suite.
+
+``results/published/<run>/per_seed.csv`` is the table the claims of a published run were tested on
+(:func:`suites.analysis.per_seed.per_seed_table`, one row per setting x method x seed). The null
+simulation of :mod:`.simulate` resamples it suite by suite (normal, sparse_reward, ...), so each
+suite's metrics stand alone.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+PUBLISHED = Path(__file__).resolve().parents[3] / "results" / "published"
+SUITES = ("normal", "sparse_reward", "generalization", "noise")
+
+
+class PerSeedError(ValueError):
+    """A per-seed table that cannot be read; one line."""
+
+
+def _by_suite(table: pd.DataFrame, source: str) -> dict[str, pd.DataFrame]:
+    from suites.definition.registry import load_suite, noise_setting_name
+
+    out = {}
+    for name in SUITES:
+        settings = set()
+        for s in load_suite(name).settings:
+            settings.add(s.name)
+            settings.update(noise_setting_name(s.name, phi) for phi in s.noise)
+        part = table[table["setting"].isin(settings)]
+        if not part.empty:
+            out[f"{name} ({source})"] = part.reset_index(drop=True)
+    rest = table[~table["setting"].isin(set().union(*(set(p["setting"]) for p in out.values())) if out else set())]
+    if not rest.empty:
+        out[f"other settings ({source})"] = rest.reset_index(drop=True)
+    return out
+
+
+def read_tables(paths: list[Path]) -> dict[str, pd.DataFrame]:
+    """``{"<suite> (<run>)": per-seed rows}`` of each CSV in ``paths``."""
+    out = {}
+    for path in paths:
+        try:
+            table = pd.read_csv(path)
+        except (OSError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+            raise PerSeedError(f"{path}: cannot be read as a per-seed table ({exc})") from None
+        missing = [c for c in ("setting", "method", "seed") if c not in table.columns]
+        if missing:
+            raise PerSeedError(f"{path}: not a per-seed table (no column {', '.join(missing)})")
+        out.update(_by_suite(table, Path(path).parent.name or str(path)))
+    return out
+
+
+def published_tables() -> dict[str, pd.DataFrame]:
+    return read_tables(sorted(PUBLISHED.glob("*/per_seed.csv")))

@@ -1,0 +1,118 @@
+"""The randomisation tests behind the verdicts, against their definitions (scipy, brute force)."""
+
+import math
+from itertools import combinations
+
+import numpy as np
+import pytest
+from scipy import stats as st
+
+from suites.analysis.claims import resampling as R
+
+A = np.array([12.0, 15.0, 11.0, 18.0, 14.0])
+B = np.array([10.0, 9.0, 13.0, 8.0, 11.0, 10.0])
+
+
+def welch(x, y, axis=-1):
+    return st.ttest_ind(x, y, equal_var=False, axis=axis).statistic
+
+
+@pytest.mark.parametrize("c", [0.0, 2.5, -1.0])
+def test_two_sample_is_the_exact_studentized_permutation_test(c):
+    p_gt, p_lt = R.two_sample(A, B, c)
+    for alternative, p in (("greater", p_gt), ("less", p_lt)):
+        ref = st.permutation_test((A - c, B), welch, permutation_type="independent", n_resamples=np.inf,
+                                  alternative=alternative, vectorized=True)
+        assert math.isclose(p, ref.pvalue, rel_tol=1e-12), (alternative, p, ref.pvalue)
+
+
+def test_relabellings_exact_below_the_limit_and_drawn_above_it():
+    idx, exact = R.relabellings(5, 6)
+    assert exact and idx.shape == (math.comb(11, 5), 5) and len({tuple(r) for r in idx}) == idx.shape[0]
+    idx, exact = R.relabellings(15, 15, 500, 0)
+    assert not exact and idx.shape == (500, 15)
+    assert all(len(set(r)) == 15 and r.max() < 30 for r in idx)
+    assert np.array_equal(idx, R.relabellings(15, 15, 500, 0)[0])  # the same draw every time
+
+
+def test_monte_carlo_p_counts_the_observed_split():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(0, 1, 20), rng.normal(0, 1, 20)
+    p_gt, p_lt = R.two_sample(a, b, 0.0, n_perm=999)
+    assert p_gt >= 1 / 1000 and p_lt >= 1 / 1000 and p_gt + p_lt >= 1.0  # (1 + hits) / (1 + draws) both sides
+
+
+def test_ties_at_a_cap_are_exact_not_decisive():
+    cap = np.full(5, 500.0)
+    assert R.two_sample(cap, cap, 0.0) == (1.0, 1.0)  # every relabelling is the same: nothing to learn
+    mixed = np.array([500.0, 500, 500, 500, 300])
+    p_gt, _ = R.two_sample(cap, mixed, 0.0)
+    # the one seed below the cap lands in the baseline in 5 of 10 places: p = 126/252 of the splits tie or beat it
+    assert math.isclose(p_gt, 0.5)
+
+
+def test_sign_test_is_binomial_with_ties_against_both():
+    x = np.array([3.0, 5.0, 2.0, 0.0, 7.0, 1.0, -1.0])
+    p_gt, p_lt = R.sign_test(x, 0.0)
+    assert math.isclose(p_gt, st.binomtest(5, 7, alternative="greater").pvalue)
+    assert math.isclose(p_lt, st.binomtest(1, 7, alternative="greater").pvalue)
+    assert R.sign_test(np.full(5, 2.0), 2.0) == (1.0, 1.0)
+
+
+def test_poi_permutation_by_brute_force():
+    a = np.array([1.0, 3.0, 3.0, np.inf])
+    b = np.array([2.0, 3.0, 0.5, np.inf, np.inf])
+
+    def poi(x, y):
+        return np.mean([(u > v) + 0.5 * (u == v) for u in x for v in y])
+
+    pooled = np.concatenate([a, b])
+    obs = poi(a, b)
+    null = []
+    for idx in combinations(range(pooled.size), a.size):
+        mask = np.zeros(pooled.size, bool)
+        mask[list(idx)] = True
+        null.append(poi(pooled[mask], pooled[~mask]))
+    null = np.array(null)
+    p_gt, p_lt = R.poi(a, b)
+    assert math.isclose(p_gt, np.mean(null >= obs - 1e-12)) and math.isclose(p_lt, np.mean(null <= obs + 1e-12))
+
+
+def test_slope_permutation_against_linregress_and_the_threshold():
+    x = np.repeat(np.arange(3.0), 6)
+    rng = np.random.default_rng(1)
+    y = 100 - 30 * x + rng.normal(0, 10, x.size)
+    p_gt, p_lt = R.slope(x, y, 0.0)
+    assert p_lt <= 1 / 4001 * 2 and p_gt > 0.99  # a clear fall
+    assert R.slope(x, y, -60.0)[0] < 0.01 and R.slope(x, y, 0.0) == R.slope(x, y, 0.0)  # steeper than -60: no
+    p_mid = R.slope(x, y, st.linregress(x, y).slope)
+    assert 0.3 < p_mid[0] < 0.7 and 0.3 < p_mid[1] < 0.7  # at its own estimate the test is undecided
+
+
+def test_slope_difference_permutes_within_settings():
+    x = np.repeat(np.arange(3.0), 5)
+    rng = np.random.default_rng(2)
+    ym = 50 + 0 * x + rng.normal(0, 5, x.size)
+    yb = 80 - 20 * x + rng.normal(0, 5, x.size)  # a different intercept is not under test
+    p_gt, p_lt = R.slope_difference(x, ym, x, yb, 0.0)
+    assert p_gt < 0.01 and p_lt > 0.99
+    assert R.slope_difference(x, ym, x, yb, 40.0)[1] < 0.01  # the difference (20) is below 40
+
+
+def test_sd_ratio_scales_the_method_by_the_ratio_under_test():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(0, 1, 10), rng.normal(0, 5, 10)
+    assert R.sd_ratio(a, b, 1.0)[1] < 0.01  # a's SD is smaller
+    assert R.sd_ratio(a, b, 0.01)[0] < 0.01  # but not 100 times smaller
+    assert R.sd_ratio(a * 3, b, 3.0) == R.sd_ratio(a, b, 1.0)  # what the scaling means
+
+
+def test_bootstrap_t_and_mean_difference():
+    p = R.bootstrap_t(A, B, 0.0)
+    assert p == R.bootstrap_t(A, B, 0.0) and p[0] < 0.05 < p[1]
+    both = R.mean_difference(A, B, 1.0)
+    assert both == tuple(max(x, y) for x, y in zip(R.two_sample(A, B, 1.0), R.bootstrap_t(A, B, 1.0)))
+    # a method always at 500 against a baseline that showed no bad seed: the resamples without variance
+    # keep the bootstrap from calling the difference small
+    cap, base = np.full(5, 500.0), np.array([500.0, 500, 500, 500, 490])
+    assert R.two_sample(cap, base, 25.0)[1] < 0.01 and R.bootstrap_t(cap, base, 25.0)[1] > 0.2
