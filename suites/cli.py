@@ -162,6 +162,8 @@ def add_policy_commands(sub) -> None:
                                "settings are split by the suite that defines them")
     validate.add_argument("--spending", choices=("pocock", "obrien-fleming"), action="append", default=None,
                           help="the spending rule(s) to simulate (default: both; --quick: pocock)")
+    validate.add_argument("--data", choices=("both", "synthetic", "stored"), default="both",
+                          help="simulate synthetic data, the stored per-seed tables, or both (default)")
     validate.add_argument("--workers", type=_positive_int, default=None, help="processes (default: the CPUs)")
     validate.add_argument("--out", type=Path, default=None, help="also write the tables (markdown) to this file")
     evaluate = sub.add_parser("evaluate", help="re-evaluate every saved CartPole policy of a run under new "
@@ -178,13 +180,17 @@ def cmd_validate(args) -> int:
     from suites.analysis.claims.simulate import validate
     from suites.analysis.claims.suite_data import published_tables, read_tables
 
-    tables = read_tables(args.per_seed) if args.per_seed else published_tables()
+    tables = {} if args.data == "synthetic" else read_tables(args.per_seed) if args.per_seed else published_tables()
+    if args.data == "stored" and not tables:
+        print("error: --data stored: no per-seed table (give --per-seed CSV, or publish a run's per_seed.csv)",
+              file=sys.stderr)
+        return 2
     if args.out is not None:
         check_writable(args.out.parent if str(args.out.parent) else Path("."), "--out")
     reps = args.reps or (150 if args.quick else 1000)
     rules = tuple(dict.fromkeys(args.spending or (("pocock",) if args.quick else ("pocock", "obrien-fleming"))))
     text, _ = validate(reps, tables, rules, quick=args.quick, workers=args.workers or os.cpu_count() or 1,
-                       log=lambda line: print(line, flush=True))
+                       synthetic=args.data != "stored", log=lambda line: print(line, flush=True))
     print(text)
     if args.out is not None:
         args.out.write_text(text)

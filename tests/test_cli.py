@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -237,8 +238,12 @@ def test_smoke_run_of_every_suite(tmp_path):
             for phi in setting.noise:
                 assert (records["setting"] == setting.noise_setting(phi)).any()
     report = tmp_path / "all" / "report"
-    assert {"fig_normal.png", "fig_sparse_reward.png", "fig_generalization.png", "fig_noise.png"} <= {
-        p.name for p in report.iterdir()}
+    assert {"fig_normal.png", "fig_sparse_reward.png", "fig_generalization.png", "fig_noise.png",
+            "claims_forest.png"} <= {p.name for p in report.iterdir()}
+    per_seed = pd.read_csv(report / "per_seed.csv")  # the claims' table, with each task's ceiling
+    assert not per_seed.duplicated(["setting", "method", "seed"]).any()
+    caps = per_seed.groupby("setting")["return_cap"].max()
+    assert caps["cartpole"] == 500.0 and caps["pole_length"] == 500.0 and np.isnan(caps["catcher"])
     again = cli("report", str(tmp_path / "all"), str(tmp_path / "all"))  # several folders at once
     assert again.returncode == 0, again.stderr
 
@@ -283,7 +288,6 @@ def test_output_into_a_closed_pipe_is_quiet():
 
 def test_validate_stats_prints_error_rates_with_intervals(tmp_path):
     """The referee's command, tiny: synthetic nulls and a stored per-seed table (two arms of CartPole)."""
-    import numpy as np
 
     rng = np.random.default_rng(0)
     rows = [{"setting": "cartpole", "method": m, "seed": i, "jump_start": mean + rng.normal(0, 20),

@@ -321,6 +321,7 @@ def make_report(run_dir: Path, log=print) -> Path:
     solved = {name: t.solved_return for name, t in tasks.items()}
     caps = {name: t.max_return for name, t in tasks.items()}
     seed_table = per_seed_table(records, suite["settings"], solved, caps)  # what the claims and cells are tested on
+    seed_table.to_csv(out / "per_seed.csv", index=False)  # what `validate-stats --per-seed` resamples
     results = claim_results(seed_table, manifest, claims, tasks)
     results_frame(results).to_csv(out / "claims.csv", index=False, float_format="%.6g")
     claims_text = claims_lines(results, manifest, forest_figure(results, out))

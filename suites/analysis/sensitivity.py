@@ -234,9 +234,11 @@ def findings(regions: list[dict]) -> str:
         if group.empty:
             continue
         parts = {v: group[group["verdict"] == v]["cell"].tolist()
-                 for v in ("reproduced", "not reproduced", "inconclusive")}
+                 for v in ("reproduced", "not reproduced", "tied at the cap", "inconclusive")}
+        parts = {v: c for v, c in parts.items() if c or v != "tied at the cap"}
         longest = max(parts, key=lambda v: len(parts[v]))
-        words = {"reproduced": "holds", "not reproduced": "fails", "inconclusive": "undecided"}
+        words = {"reproduced": "holds", "not reproduced": "fails", "tied at the cap": "tied at the cap",
+                 "inconclusive": "undecided"}
         said = [f"{words[v]} in {len(cells_)}" + ("" if v == longest or not cells_ else f" ({'; '.join(cells_)})")
                 for v, cells_ in parts.items()]
         lines.append(f"- `{claim}`, {len(group)} cells: " + ", ".join(said) + ".")

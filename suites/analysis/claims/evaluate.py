@@ -93,7 +93,7 @@ def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: 
 
     _, adj_for = stats.holm([p_of(tests[k], "for") for k in keys])
     _, adj_against = stats.holm([p_of(tests[k], "against") for k in keys])
-    m = max(int(np.sum(~np.isnan([p_of(tests[k], "for") for k in keys]))), 1)
+    m = len(keys)  # a fixed-seed rerun would test every test of the family
     for k, a, b in zip(keys, adj_for, adj_against):
         if k not in fresh:
             continue

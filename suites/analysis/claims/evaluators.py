@@ -108,10 +108,9 @@ def _ci(groups: dict, statistic, n_boot: int, seed: int) -> tuple[float, float]:
     return stats.stratified_bootstrap_ci(groups, statistic, n_boot, 0.95, seed)
 
 
-def _bounds(e: Element, scale: float = 1.0, offset: float = 0.0, margin: float | None = None) -> tuple:
+def _bounds(e: Element) -> tuple:
     """The tests' boundaries in the units of ``difference`` (not oriented)."""
-    m = e.margin if margin is None else margin
-    return tuple(sorted(offset + _sign(e) * scale * c for c in thresholds(e.hypothesis, m)))
+    return tuple(sorted(_sign(e) * c for c in thresholds(e.hypothesis, e.margin)))
 
 
 def _withhold(r: ElementResult, why: str) -> ElementResult:
@@ -125,7 +124,7 @@ def _decide(r: ElementResult, pv, margin: float | None, n_min: int, constant: bo
     """The p-values for and against, unless a guard withholds them."""
     if tied:
         r.tied = True
-        return _withhold(r, "every seed of both arms at the task's largest return")
+        return _withhold(r, "every seed of every arm at the task's largest return")
     if n_min < MIN_SEEDS:
         return _withhold(r, f"{n_min} seed(s) in an arm; a verdict needs {MIN_SEEDS}")
     if constant:

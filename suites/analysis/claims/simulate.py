@@ -324,29 +324,32 @@ def FULL_REGISTRY() -> list[Claim]:
     return load_claims()
 
 
-def jobs(reps: int, rules: tuple[str, ...], tables: dict[str, pd.DataFrame], quick: bool) -> list[tuple]:
-    """The simulations of one validation: (kind, data, scenario, rule, reps, seed, extra)."""
+def jobs(reps: int, rules: tuple[str, ...], tables: dict[str, pd.DataFrame], quick: bool,
+         synthetic: bool = True) -> list[tuple]:
+    """The simulations of one validation: (kind, data, scenario, rule, reps, seed, extra). Each has
+    its own seed, so a simulation gives the same numbers whatever else runs with it."""
     out = []
     dists = ("normal", "capped") if quick else DISTRIBUTIONS
     scenarios = ("boundary",) if quick else ("boundary", "identical")
-    for rule in rules:
-        for dist in dists:
-            for sc in scenarios if dist != "capped" else ("boundary", "identical"):
-                out.append(("null", dist, sc, rule, reps, len(out), None))
-        out.append(("near-cap", "capped", "near-cap", rule, reps, len(out), None))
-        for name, table in tables.items():
-            out.append(("suite", name, "pooled", rule, max(reps // 2, 20) if quick else reps, len(out), table))
-    if not quick:
+    for r, rule in enumerate(rules):
+        if synthetic:
+            for d, dist in enumerate(dists):
+                for k, sc in enumerate(scenarios if dist != "capped" else ("boundary", "identical")):
+                    out.append(("null", dist, sc, rule, reps, 100 * r + 10 * d + k, None))
+            out.append(("near-cap", "capped", "near-cap", rule, reps, 100 * r + 50, None))
+        for t, (name, table) in enumerate(tables.items()):
+            out.append(("suite", name, "pooled", rule, max(reps // 2, 20) if quick else reps, 100 * r + 60 + t, table))
+    if synthetic and not quick:
         for dist in ("normal", "t3"):
             for sc in ("for", "against"):
-                out.append(("power", dist, sc, rules[0], reps, len(out), None))
+                out.append(("power", dist, sc, rules[0], reps, 1000 + len(out), None))
     return out
 
 
 def validate(reps: int, tables: dict[str, pd.DataFrame], rules: tuple[str, ...] = ("pocock", "obrien-fleming"),
-             quick: bool = False, workers: int = 1, log=print) -> tuple[str, list[tuple]]:
+             quick: bool = False, workers: int = 1, synthetic: bool = True, log=print) -> tuple[str, list[tuple]]:
     """Every simulation of :func:`jobs`, on ``workers`` processes; returns (markdown, raw results)."""
-    todo = jobs(reps, rules, tables, quick)
+    todo = jobs(reps, rules, tables, quick, synthetic)
     log(f"validate-stats: {len(todo)} simulations of {reps} replications, looks at {PLANNED} seeds, "
         f"{workers} process(es)")
     done = []
