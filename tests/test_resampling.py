@@ -116,3 +116,12 @@ def test_bootstrap_t_and_mean_difference():
     # keep the bootstrap from calling the difference small
     cap, base = np.full(5, 500.0), np.array([500.0, 500, 500, 500, 490])
     assert R.two_sample(cap, base, 25.0)[1] < 0.01 and R.bootstrap_t(cap, base, 25.0)[1] > 0.2
+
+
+def test_a_small_monte_carlo_p_is_drawn_again_finer():
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(10, 1, 15), rng.normal(0, 1, 15)  # C(30, 15) relabellings: drawn, not enumerated
+    p_gt, p_lt = R.two_sample(a, b, 0.0)
+    assert p_gt == 1 / (1 + R.N_FINE) and p_lt == 1.0  # below 1 / (1 + N_PERM): Holm's levels need it
+    coarse = R.two_sample.__wrapped__(a, b, 0.0, n_perm=R.N_PERM, seed=0)
+    assert coarse[0] == 1 / (1 + R.N_PERM)

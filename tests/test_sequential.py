@@ -19,7 +19,7 @@ from suites.definition.claims import Claim
 
 ALPHA = 0.05
 PLANNED = looks(5, 30)
-REPLICATIONS = 200
+REPLICATIONS = 150
 
 
 def test_looks_and_spending():

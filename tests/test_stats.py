@@ -155,27 +155,6 @@ def test_hedges_g_by_hand():
 
 
 # ------------------------------------------------------------------------------------------- power
-def test_seeds_needed_by_hand():
-    z = 1.959963985 + 0.841621234        # z_0.975 + z_0.8
-    n = (z * math.sqrt(5 / 3 + 4) / 2.5) ** 2
-    assert n == pytest.approx(7.1163, abs=1e-3)
-    assert stats.seeds_needed(A, B) == 8
-    z1 = 1.644853627 + 0.841621234       # one-sided: z_0.95 + z_0.8
-    assert stats.seeds_needed(B, A, alternative="greater") == math.ceil((z1 * math.sqrt(5 / 3 + 4) / 2.5) ** 2)
-    assert stats.seeds_needed(A, B, alternative="greater") == math.inf   # observed effect points the other way
-    assert stats.seeds_needed([1.0, 2.0], [2.0, 1.0]) == math.inf       # no difference
-    assert stats.seeds_needed([10.0, 10.0], [0.0, 0.0]) == 2            # at least 2
-    assert math.isnan(stats.seeds_needed([1.0], B))
-
-
-def test_seeds_needed_poi_by_hand():
-    z = 1.644853627 + 0.841621234
-    assert stats.seeds_needed_poi(0.7, alternative="greater") == math.ceil(z**2 / (3 * 0.2**2) / 2)
-    assert stats.seeds_needed_poi(0.3, alternative="greater") == math.inf
-    assert stats.seeds_needed_poi(0.5) == math.inf
-
-
-# ---------------------------------------------------------------------------------------- censoring
 def test_episodes_to_threshold_summary():
     s = stats.episodes_to_threshold_summary([100.0, np.nan, 300.0, 200.0, np.nan])
     assert s == (5, 3, 200.0)

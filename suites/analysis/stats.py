@@ -30,7 +30,7 @@ ALTERNATIVES = ("two-sided", "greater", "less")
 
 __all__ = [
     "ALTERNATIVES", "mean", "iqm", "bootstrap_ci", "stratified_bootstrap_ci", "welch_t", "welch_df",
-    "holm", "probability_of_improvement", "hedges_g", "seeds_needed", "seeds_needed_poi",
+    "holm", "probability_of_improvement", "hedges_g",
     "ThresholdSummary", "episodes_to_threshold_summary", "censored", "censored_mann_whitney", "slope_test",
     "area_under_curve", "aligned_curves",
 ]
@@ -295,63 +295,6 @@ def hedges_g(a, b) -> float:
         return 0.0 if diff == 0 else math.copysign(math.inf, diff)
     j = 1 - 3 / (4 * (na + nb) - 9)
     return j * diff / sp
-
-
-def _z_sum(alpha: float, power: float, alternative: str) -> float:
-    _check_alternative(alternative)
-    if not 0 < alpha < 1 or not 0 < power < 1:
-        raise ValueError(f"alpha and power must be in (0, 1), got {alpha!r}, {power!r}")
-    tail = alpha / 2 if alternative == "two-sided" else alpha
-    return float(_st.norm.ppf(1 - tail) + _st.norm.ppf(power))
-
-
-def _direction_ok(diff: float, alternative: str) -> bool:
-    return alternative == "two-sided" or (diff > 0) == (alternative == "greater")
-
-
-def seeds_needed(a, b, alpha: float = 0.05, power: float = 0.8, alternative: str = "two-sided") -> float:
-    """Seeds per group needed to detect the observed difference ``mean(a) - mean(b)``.
-
-    Normal approximation of Welch's test, treating the observed means and variances as the truth:
-    ``n = ((z_{1-alpha'} + z_{power}) * sqrt(s_a^2 + s_b^2) / |mean_a - mean_b|)^2`` per group, with
-    ``alpha' = alpha/2`` for "two-sided" and ``alpha`` for a one-sided alternative, sample variances
-    with ddof=1, quantiles from ``scipy.stats.norm.ppf``. Rounded up, and at least 2 (a t-test needs
-    two seeds per side).
-
-    Returns ``inf`` when the observed difference is 0, or (one-sided) when it points away from
-    ``alternative`` (no number of seeds makes the claimed direction likely); nan when a side has
-    fewer than 2 values. A rough planning number: it ignores the t-vs-normal gap and the
-    uncertainty of the observed effect, so it is optimistic for small samples.
-    """
-    a, b = _sample(a), _sample(b)
-    if a.size < 2 or b.size < 2:
-        return math.nan
-    z = _z_sum(alpha, power, alternative)
-    diff = float(a.mean() - b.mean())
-    if diff == 0 or not _direction_ok(diff, alternative):
-        return math.inf
-    n = (z * math.sqrt(a.var(ddof=1) + b.var(ddof=1)) / abs(diff)) ** 2
-    return float(max(2, math.ceil(n)))
-
-
-def seeds_needed_poi(poi: float, alpha: float = 0.05, power: float = 0.8,
-                     alternative: str = "two-sided") -> float:
-    """Seeds per group for a Mann-Whitney test to detect a probability of improvement ``poi``.
-
-    Noether's (1987) approximation for equal groups: total ``N = (z_{1-alpha'} + z_{power})^2 /
-    (3 (poi - 0.5)^2)``, per group ``N / 2``, rounded up, at least 2. ``alpha'`` as in
-    :func:`seeds_needed`; "greater" means ``poi > 0.5`` is claimed. ``inf`` when ``poi == 0.5`` or
-    (one-sided) when it is on the wrong side of 0.5; nan for a nan ``poi``. Usable with censored
-    data since PoI is.
-    """
-    if poi is None or math.isnan(poi):
-        return math.nan
-    z = _z_sum(alpha, power, alternative)
-    diff = poi - 0.5
-    if diff == 0 or not _direction_ok(diff, alternative):
-        return math.inf
-    n_total = z**2 / (3 * diff**2)
-    return float(max(2, math.ceil(n_total / 2)))
 
 
 # -------------------------------------------------------------------------------------- censoring

@@ -31,13 +31,14 @@ Each function returns ``(p_greater, p_less)``: the one-sided p-values of H1 "sta
 H1 "statistic < c" (the orientation and the thresholds come from :mod:`.hypotheses`). Relabellings
 are enumerated when there are at most ``EXACT_LIMIT`` of them, else ``n_perm`` are drawn from
 ``np.random.default_rng(seed)`` and ``p = (1 + hits) / (1 + n_perm)`` (a Monte Carlo test keeps its
-level). The same inputs give the same p-values, bit for bit.
+level); a p-value below ``REFINE_BELOW`` is drawn again from ``N_FINE`` fresh draws, since Holm
+over a figure's 18-24 tests at a look's share of alpha asks for levels below 1 / 2001. The same inputs give the same p-values, bit for bit.
 """
 
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import lru_cache, wraps
 from itertools import combinations
 
 import numpy as np
@@ -45,6 +46,8 @@ from scipy import stats as st
 
 EXACT_LIMIT = 20_000
 N_PERM = 2000
+REFINE_BELOW = 0.005  # a Monte Carlo p this small is drawn again, finer: Holm's levels go below 1 / N_PERM
+N_FINE = 20_000
 
 
 class _Quiet:
@@ -55,7 +58,21 @@ class _Quiet:
         np.seterr(**self._err)
 
 
-@lru_cache(maxsize=64)
+def _refined(test):
+    """A Monte Carlo p-value at most :data:`REFINE_BELOW` is replaced by one from :data:`N_FINE` fresh
+    draws. That keeps the level: the final p is at most ``a`` only if the fresh one is (for ``a``
+    below the cut) or the first one is (above it), and each of those is a valid p-value."""
+    @wraps(test)
+    def run(*args, n_perm: int = N_PERM, seed: int = 0):
+        first = test(*args, n_perm=n_perm, seed=seed)
+        if min(first) > REFINE_BELOW or n_perm >= N_FINE:
+            return first
+        fine = test(*args, n_perm=N_FINE, seed=seed + 1)
+        return tuple(f if p <= REFINE_BELOW else p for p, f in zip(first, fine))
+    return run
+
+
+@lru_cache(maxsize=32)
 def relabellings(n_a: int, n_b: int, n_perm: int = N_PERM, seed: int = 0) -> tuple[np.ndarray, bool]:
     """Indices ``(R, n_a)`` of the pooled values that form arm a in each relabelling, and True when
     they are all of them (exact). They depend on the sizes and the seed alone, so they are drawn once
@@ -72,7 +89,7 @@ def relabellings(n_a: int, n_b: int, n_perm: int = N_PERM, seed: int = 0) -> tup
     return out, exact
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=32)
 def _orders(sizes: tuple[int, ...], n_perm: int, seed: int) -> np.ndarray:
     """``(n_perm, sum(sizes))`` index permutations that shuffle within each consecutive block of ``sizes``."""
     group = np.repeat(np.arange(len(sizes)), sizes)
@@ -133,6 +150,7 @@ def _split(pooled: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return pooled[idx], pooled[rest]
 
 
+@_refined
 def two_sample(a: np.ndarray, b: np.ndarray, c: float, n_perm: int = N_PERM, seed: int = 0) -> tuple[float, float]:
     """Studentized permutation test of ``mean(a) - mean(b)`` against ``c``: (p of "> c", p of "< c")."""
     x = np.asarray(a, dtype=float) - c
@@ -142,7 +160,7 @@ def two_sample(a: np.ndarray, b: np.ndarray, c: float, n_perm: int = N_PERM, see
     return _p(null, obs, exact)
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=32)
 def _resamples(n: int, n_boot: int, seed: int, arm: int) -> np.ndarray:
     out = np.random.default_rng([seed, arm, n]).integers(0, n, (n_boot, n))
     out.setflags(write=False)
@@ -164,7 +182,8 @@ def _resampled_moments(a, b, n_boot: int, seed: int):
     return ma - mb, va, vb
 
 
-def bootstrap_t(a: np.ndarray, b: np.ndarray, c: float, n_boot: int = N_PERM, seed: int = 0) -> tuple[float, float]:
+@_refined
+def bootstrap_t(a: np.ndarray, b: np.ndarray, c: float, n_perm: int = N_PERM, seed: int = 0) -> tuple[float, float]:
     """Studentized bootstrap test of ``mean(a) - mean(b)`` against ``c``: (p of "> c", p of "< c").
     A resample whose arms have no variance gives +-inf (its difference known without error)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -172,14 +191,14 @@ def bootstrap_t(a: np.ndarray, b: np.ndarray, c: float, n_boot: int = N_PERM, se
     scale = max(float(np.abs(np.concatenate([a, b])).max()), 1e-300)
     obs = float(_welch_t(np.array([d - c]), np.array([a.var(ddof=1)]), np.array([b.var(ddof=1)]),
                          a.size, b.size, scale)[0])
-    null = _welch_t(*_resampled_moments(a, b, n_boot, seed), a.size, b.size, scale)
+    null = _welch_t(*_resampled_moments(a, b, n_perm, seed), a.size, b.size, scale)
     return _p(null, obs, exact=False)
 
 
 def mean_difference(a: np.ndarray, b: np.ndarray, c: float, n_perm: int = N_PERM, seed: int = 0) -> tuple[float, float]:
     """The two-sample test of the module's docstring: the larger p-value of the permutation and the
     bootstrap-t tests, side by side."""
-    perm, boot = two_sample(a, b, c, n_perm, seed), bootstrap_t(a, b, c, n_perm, seed)
+    perm, boot = two_sample(a, b, c, n_perm=n_perm, seed=seed), bootstrap_t(a, b, c, n_perm=n_perm, seed=seed)
     return max(perm[0], boot[0]), max(perm[1], boot[1])
 
 
@@ -192,6 +211,7 @@ def sign_test(x: np.ndarray, c: float) -> tuple[float, float]:
     return float(st.binom.sf(above - 1, n, 0.5)), float(st.binom.sf(below - 1, n, 0.5))
 
 
+@_refined
 def poi(a: np.ndarray, b: np.ndarray, n_perm: int = N_PERM, seed: int = 0) -> tuple[float, float]:
     """Permutation test of the probability of improvement P(A > B) + P(A = B) / 2 against 0.5 (the
     Mann-Whitney statistic with every tie kept; values may be +-inf). PoI is a function of arm a's
@@ -222,6 +242,7 @@ def _t(b: np.ndarray, se: np.ndarray) -> np.ndarray:
     return np.where((se == 0) & (np.abs(b) <= 1e-12), 0.0, t)
 
 
+@_refined
 def slope(x: np.ndarray, y: np.ndarray, c: float, n_perm: int = N_PERM, seed: int = 0) -> tuple[float, float]:
     """Permutation test of the least-squares slope of ``y`` on ``x`` against ``c``: the points of
     ``y - c x`` are exchangeable over the positions when the slope is ``c`` and the seeds are i.i.d."""
@@ -231,6 +252,7 @@ def slope(x: np.ndarray, y: np.ndarray, c: float, n_perm: int = N_PERM, seed: in
     return _p(_t(b, se), float(_t(b0, se0)[0]), exact=False)
 
 
+@_refined
 def slope_difference(xm, ym, xb, yb, c: float, n_perm: int = N_PERM, seed: int = 0) -> tuple[float, float]:
     """Permutation test of slope(method) - slope(baseline) against ``c``.
 
@@ -265,6 +287,7 @@ def _log_sd_ratio(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.where((sx == 0) & (sy == 0), 0.0, out)
 
 
+@_refined
 def sd_ratio(a: np.ndarray, b: np.ndarray, ratio: float, n_perm: int = N_PERM, seed: int = 0) -> tuple[float, float]:
     """Permutation test of SD(a) / SD(b) against ``ratio``: (p of "> ratio", p of "< ratio").
 
