@@ -27,6 +27,7 @@ every split of its pooled seeds, as Welch's t did and as the permutation test do
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -294,7 +295,9 @@ def exact_splits(per_seed: pd.DataFrame, claims: list[Claim], seeds: int = 5) ->
             if x.var() == 0 and y.var() == 0:
                 welch += x.mean() > y.mean()  # what the old rule did: p = 0 from a zero standard error
             else:
-                welch += st.ttest_ind(x, y, equal_var=False, alternative="greater").pvalue <= ALPHA
+                with warnings.catch_warnings():  # nearly constant arms: scipy's precision notice
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    welch += st.ttest_ind(x, y, equal_var=False, alternative="greater").pvalue <= ALPHA
             permutation += (x.var() > 0 or y.var() > 0) and perm.mean_difference(x, y, 0.0)[0] <= ALPHA
         rows.append({"claim": c.id, "splits": total, "welch": welch / total, "permutation": permutation / total})
     return pd.DataFrame(rows)
