@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from suites.analysis import stats
-from suites.analysis.claims.evaluators import Arms, below, evaluate_element, split, test_margin
+from suites.analysis.claims.evaluators import Arms, below, evaluate_element, split, margin_of
 from suites.analysis.claims.hypotheses import pointed_verdict, seeds_for_power
 from suites.analysis.claims.results import DECIDED, ClaimResult, ElementResult
 from suites.analysis.claims.spending import fractions
@@ -57,7 +57,7 @@ def _seeds_needed(r: ElementResult, level: float) -> tuple[float, str]:
     e = r.element
     if r.tied or math.isnan(r.estimate):
         return math.nan, ""
-    verdict = pointed_verdict(e.hypothesis, r.estimate, test_margin(e))
+    verdict = pointed_verdict(e.hypothesis, r.estimate, margin_of(e))
     if e.hypothesis == "equivalence" and verdict == "not reproduced":
         level /= 2  # its test against is Bonferroni over two sides
     n = seeds_for_power(r.effect_unit, r.sd_unit, level, POWER)

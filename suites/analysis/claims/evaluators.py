@@ -87,7 +87,7 @@ def at_cap(arms: Arms, e: Element, samples: list[tuple[str, str, np.ndarray]]) -
     return True
 
 
-def test_margin(e: Element) -> float | None:
+def margin_of(e: Element) -> float | None:
     """The margin in the units the test's statistic is oriented in (a spread's: the log of its factor)."""
     if e.kind == "spread" and e.margin is not None:
         return math.log(e.margin)

@@ -310,7 +310,7 @@ def _task(job: tuple) -> tuple:
     if kind == "near-cap":
         return job, near_cap(reps, rule, seed), None
     if kind == "suite":
-        rates, n = suite_null(extra, FULL_REGISTRY(), reps, rule, seed)
+        rates, n = suite_null(extra, _registry(), reps, rule, seed)
         return job, rates, n
     verdicts, seeds = run(arms_of(dist, scenario), FAMILY, reps, rule, seed, cap=CAP if dist == "capped" else None)
     if kind == "power":
@@ -321,7 +321,7 @@ def _task(job: tuple) -> tuple:
     return job, family_rates(verdicts, FAMILY, scenario), float(np.mean(verdicts == "tied at the cap"))
 
 
-def FULL_REGISTRY() -> list[Claim]:
+def _registry() -> list[Claim]:
     from suites.definition.claims import load_claims
 
     return load_claims()
@@ -368,8 +368,9 @@ def validate(reps: int, tables: dict[str, pd.DataFrame], rules: tuple[str, ...] 
             done.append(_task(job))
             log(f"  ... {i}/{len(todo)} done: {job[0]} {job[1]} {job[2]} {job[3]}")
     text = markdown(done, reps)
+    registry = _registry() if tables else []
     for name, table in tables.items():
-        splits = exact_splits(table, FULL_REGISTRY())
+        splits = exact_splits(table, registry)
         if not splits.empty:
             text += (f"\nEach compare claim of {name} decided alone at 5 vs 5 seeds on every split of its pooled "
                      "seeds (every \"reproduced\" false), at alpha 0.05, H1: difference > 0:\n\n"

@@ -23,16 +23,17 @@ class PerSeedError(ValueError):
 def _by_suite(table: pd.DataFrame, source: str) -> dict[str, pd.DataFrame]:
     from suites.definition.registry import load_suite, noise_setting_name
 
-    out = {}
+    out, claimed = {}, set()
     for name in SUITES:
         settings = set()
         for s in load_suite(name).settings:
             settings.add(s.name)
             settings.update(noise_setting_name(s.name, phi) for phi in s.noise)
+        claimed |= settings
         part = table[table["setting"].isin(settings)]
         if not part.empty:
             out[f"{name} ({source})"] = part.reset_index(drop=True)
-    rest = table[~table["setting"].isin(set().union(*(set(p["setting"]) for p in out.values())) if out else set())]
+    rest = table[~table["setting"].isin(claimed)]
     if not rest.empty:
         out[f"other settings ({source})"] = rest.reset_index(drop=True)
     return out
