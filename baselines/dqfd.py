@@ -56,6 +56,9 @@ S = 1: ~2,500, S = 5: ~5,500, S = 10: ~6,500, S = 20: ~7,600 (pre-training: ~3,7
 prioritized draw (prefix sums, one ``searchsorted`` per seed), ~10 us Adam (13 passes over the
 4,610 parameters), and priority updates, gathers and numpy's per-call overhead (~200 calls a step,
 shared by the seeds). numpy's BLAS is held to one thread (``set_blas_threads``), as torch is.
+``benchmarks/test_dqfd_reference.py`` times this update against the same update compiled by JAX.
+Which bits a product gives depends on its shape (OpenBLAS), so the products keep their shapes: the
+online and target passes on [s' | s_n] are one 128-column product each, not two of 64.
 
 The replay (demonstrations included) is not part of ``state_dict``, as PPO's rollout is not.
 
@@ -329,11 +332,11 @@ class _Uniforms:
 
     def next(self, sid: np.ndarray) -> np.ndarray:
         if self.pos == UNIFORM_CHUNK:
-            for i in sid:
+            for i in range(len(self.rngs))[sid] if isinstance(sid, slice) else sid:
                 self.buf[i] = self.rngs[i].random((UNIFORM_CHUNK, self.width))
             self.pos = 0
         self.pos += 1
-        return self.buf[sid, self.pos - 1]
+        return self.buf[sid, self.pos - 1]  # a view when sid is slice(None): read before the next call
 
 
 # ----------------------------------------------------------------- learner
@@ -459,37 +462,42 @@ class DQfD:
         nets = self.nets
         obs = self.inputs(venv.reset(self.seeds))  # from here on obs and next_obs are network inputs
         t = 0  # env steps so far: the same for every running seed (they all started together)
+        sel = slice(None)  # `sid` as an index: views instead of copies while every seed runs
+        ready = False  # every running seed may update (stays so: its replay only grows)
         while True:
-            u = uniforms.next(sid)
-            o = obs[sid]
+            u = uniforms.next(sel)
+            o = obs[sel]
             act = self._greedy(nets, o)
             explore = u[:, 0] < self.epsilon(t)
             if explore.any():
                 act = np.where(explore, np.minimum((u[:, 1] * n_act).astype(np.int64), n_act - 1), act)
-            actions[sid] = act
+            actions[sel] = act
             next_obs, reward, terminated, truncated, true = venv.step(actions, active)
             next_obs = self.inputs(next_obs)
-            term, trunc = np.asarray(terminated[sid], dtype=bool), np.asarray(truncated[sid], dtype=bool)
-            replay.add(*acc.push(sid, o, act, reward[sid], next_obs[sid], term, trunc))
+            term, trunc = np.asarray(terminated[sel], dtype=bool), np.asarray(truncated[sel], dtype=bool)
+            replay.add(*acc.push(sid, o, act, reward[sel], next_obs[sel], term, trunc))
             t += 1
-            length[sid] += 1
-            env_steps[sid] += 1
-            ret_agent[sid] += reward[sid]
-            ret_true[sid] += true[sid]
+            length[sel] += 1
+            env_steps[sel] += 1
+            ret_agent[sel] += reward[sel]
+            ret_true[sel] += true[sel]
             if t % cfg.train_freq == 0:
-                train = (replay.agent_added[sid] >= cfg.learning_starts) & (replay.size(sid) > 0)
-                if train.all():
-                    self.train_step(nets, sid, u[:, 2:], beta[sid])
+                if not ready:
+                    train = (replay.agent_added[sid] >= cfg.learning_starts) & (replay.size(sid) > 0)
+                    ready = bool(train.all())
+                if ready:
+                    self.train_step(nets, sid, u[:, 2:], beta[sel])
                 elif train.any():  # some seeds wait for learning_starts: update the others alone
                     rows = np.flatnonzero(train)
                     part = nets.take(rows)
                     self.train_step(part, sid[rows], u[rows, 2:], beta[sid[rows]])
                     nets.put(rows, part)
             obs = next_obs
-            done = np.zeros(n, dtype=bool)
-            done[sid] = term | trunc
-            if not done.any():
+            ended = term | trunc
+            if not ended.any():
                 continue
+            done = np.zeros(n, dtype=bool)
+            done[sel] = ended
             if nets is not self.nets:
                 self.nets.put(sid, nets)  # whoever reads a yielded record sees the current networks
             wall = time.perf_counter() - start
@@ -505,7 +513,7 @@ class DQfD:
             finished = done & (episode > episodes)
             if finished.any():
                 active &= ~finished
-                sid = np.flatnonzero(active)
+                sid = sel = np.flatnonzero(active)
                 if not len(sid):
                     return
                 nets = self.nets.take(sid)  # the still running seeds go on in a smaller stack

@@ -230,9 +230,12 @@ def importance_weights(probs: np.ndarray, n, beta) -> np.ndarray:
     if p.ndim == 1:
         w = (n * p) ** (-float(beta))
         return w / w.max()
-    w = np.empty_like(p)
-    for k in range(len(p)):
-        w[k] = (n[k] * p[k]) ** (-float(beta[k]))
+    if (beta == beta[0]).all():  # the usual case (seeds in step): one call, the same scalar exponent as each seed's
+        w = (np.asarray(n)[:, None] * p) ** (-float(beta[0]))
+    else:
+        w = np.empty_like(p)
+        for k in range(len(p)):
+            w[k] = (n[k] * p[k]) ** (-float(beta[k]))
     w /= w.max(axis=1, keepdims=True)
     return w
 

@@ -56,16 +56,24 @@ def test_ppo_block_throughput(benchmark, kind, seeds, module):
     record(benchmark, kind, seeds, rates)
 
 
-@pytest.mark.parametrize("seeds", SEEDS)
-def test_dqfd_block_throughput(benchmark, seeds, cartpole_demos):
+def dqfd_rates(seeds: int, demos) -> tuple[float, float]:
+    """(env steps/s over DQFD_STEPS per seed after pre-training, pre-training seed-updates/s) of one
+    DQfD block (also the learner's side of benchmarks/test_dqfd_reference.py)."""
     from baselines.dqfd import DQfD, DQfDConfig
 
+    agent = DQfD(4, 2, DQfDConfig(), seeds=list(range(seeds)), demos=demos)
+    t0 = time.perf_counter()
+    agent.pretrain()
+    pretrain = seeds * agent.config.pretrain_steps / (time.perf_counter() - t0)
+    return steps_per_second(agent.learn(VectorCartPole(seeds), 10**6), seeds, DQFD_STEPS), pretrain
+
+
+@pytest.mark.parametrize("seeds", SEEDS)
+def test_dqfd_block_throughput(benchmark, seeds, cartpole_demos):
     def run():
-        agent = DQfD(4, 2, DQfDConfig(), seeds=list(range(seeds)), demos=cartpole_demos)
-        t0 = time.perf_counter()
-        agent.pretrain()
-        pretrain.append(seeds * agent.config.pretrain_steps / (time.perf_counter() - t0))
-        rates.append(steps_per_second(agent.learn(VectorCartPole(seeds), 10**6), seeds, DQFD_STEPS))
+        rate, updates = dqfd_rates(seeds, cartpole_demos)
+        rates.append(rate)
+        pretrain.append(updates)
 
     rates: list[float] = []
     pretrain: list[float] = []
