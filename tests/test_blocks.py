@@ -8,16 +8,17 @@ import pytest
 from suites.analysis.compare import compare_runs
 from suites.definition.registry import load_suite
 from suites.execution.cost import estimate_seconds, rate
-from suites.execution.runner import MAX_BLOCK, blocks, block_size, eta_seconds, plan
+from suites.execution.runner import MAX_BLOCK, blocks, eta_seconds, plan
 from suites.execution.trial import block_id
 from suites.store import runs
 
 
-def test_block_size_fills_the_cpus_and_is_capped():
-    assert block_size(n_pairs=30, n_seeds=5, cpus=2) == 5  # 30 blocks keep 2 CPUs busy
-    assert block_size(n_pairs=30, n_seeds=20, cpus=2) == MAX_BLOCK
-    assert block_size(n_pairs=1, n_seeds=20, cpus=4) == 2  # at least two blocks per CPU: 10 blocks of 2
-    assert block_size(n_pairs=1, n_seeds=1, cpus=8) == 1
+def test_block_sizes_fill_the_cpus_and_are_capped():
+    the_plan = plan(load_suite("normal"), seeds=20)
+    ppo = [t for t in the_plan.trials if t.setting.name == "cartpole" and t.method.name == "ppo"]
+    assert [len(g) for g in blocks(ppo, cpus=1)] == [MAX_BLOCK, MAX_BLOCK]  # one CPU: the largest blocks
+    assert len(blocks(ppo, cpus=4)) == 4  # four CPUs: no CPU idles while two long blocks run
+    assert [len(g) for g in blocks(ppo[:1], cpus=8)] == [1]
 
 
 def test_blocks_group_one_setting_and_method_in_near_equal_sizes():
@@ -46,7 +47,6 @@ def test_cost_grows_with_seeds_and_uses_the_measured_rates():
     one, ten = estimate_seconds(ppo[:1]), estimate_seconds(ppo)
     assert 0 < one < ten < 10 * one  # batching makes ten seeds cheaper than ten blocks of one
     assert rate("ppo", 10) > rate("ppo", 1) and rate("dqfd", 1) < rate("ppo", 1)
-    assert rate("ppo", 7) == pytest.approx(np.interp(7, [5, 10], [rate("ppo", 5), rate("ppo", 10)]))
 
 
 def fake_run(path, shift, draw, seeds=8, episodes=60):

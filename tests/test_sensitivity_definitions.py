@@ -126,9 +126,11 @@ def test_observation_ranges_are_checked(tmp_path):
 
 
 def test_the_cost_estimate_counts_fitting_bc_on_the_demonstrations(tmp_path):
+    from suites.execution import rates
     from suites.execution.cost import estimate_seconds
 
     small = [t for t in plan(suite(tmp_path, "demo_pairs = 150", '["bc"]')).trials]
     large = [t for t in plan(suite(tmp_path, "demo_pairs = 10000", '["bc"]')).trials]
-    # 3 seeds x (10000 - 150) pairs x 1 ms (suites/config/costs.toml [fit])
-    assert abs(estimate_seconds(large) - estimate_seconds(small) - 3 * 9850 * 0.001) < 1e-6
+    # 3 seeds x (10000 - 150) pairs x BC's measured fit per pair (suites.execution.rates)
+    fit = rates.current().fit["bc"]
+    assert fit > 0 and estimate_seconds(large) - estimate_seconds(small) == pytest.approx(3 * 9850 * fit)

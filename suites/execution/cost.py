@@ -1,67 +1,57 @@
-"""How long a block of seeds should take: the dry-run's estimate and the progress line's ETA.
+"""How long a block of seeds should take: the dry-run's estimate, the block sizes and the progress line's ETA.
 
-seconds = sum over the block's seeds of (episodes x mean episode length) / rate(learner, seeds per
+seconds = sum over the block's seeds of (episodes x mean episode length) / rate(kind, seeds per
 block), plus a learner's greedy checkpoints (EVAL_EPISODES episodes of the same mean length each, at
-the fixed policies' rate for EVAL_EPISODES rows), PPO-finetune's pre-training and the noise
-rollouts, and BC's fit on the demonstrations. The numbers are measurements kept
-in ``suites/config/costs.toml``: rates (env steps/s on one core for a block of S seeds) from
-``pytest benchmarks``, episode lengths per (task, method) from the last full run. A method or task
-the file does not know gets half the step limit and the PPO rate, and so does a learner plug-in
-(the example, examples/my_method, stepped 1,318 env steps/s beside PPO's 999 for one seed in 200
-CartPole episodes, on the 2-core machine under load).
+the measured checkpoint rate), PPO-finetune's pre-training, the noise rollouts, and BC's fit on the
+demonstrations. Rates and episode lengths are measured (:mod:`suites.execution.rates`: this
+machine's calibration, else a published run, else the fallback table); a method or task no
+measurement knows counts half the step limit, and a learner plug-in PPO's rate (the example,
+examples/my_method, stepped 1,318 env steps/s beside PPO's 999 for one seed in 200 CartPole
+episodes, on the 2-core machine under load).
 """
 
 from __future__ import annotations
 
-import tomllib
-from functools import lru_cache
-
-import numpy as np
-
 from suites.definition.protocol import EVAL_EPISODES, checkpoints
-from suites.definition.registry import CONFIG_DIR, load_tasks
+from suites.definition.registry import load_tasks
+from suites.execution import rates as measured
 
-COSTS_FILE = CONFIG_DIR / "costs.toml"
-NOISE_STEPS_PER_S = 2_000_000  # batched noise rollouts: 500 CartPoles per forward (measured ~2-3M steps/s)
-
-
-@lru_cache(maxsize=1)
-def _table() -> dict:
-    with open(COSTS_FILE, "rb") as fh:
-        return tomllib.load(fh)
+NOISE_STEPS_PER_ROLLOUT = 300  # a noisy CartPole episode's steps, about (the noise suite's records)
+NOISE_STEPS_PER_S = 2_000_000  # batched noise rollouts where no run measured them: 500 CartPoles per forward
 
 
-def rate(learner: str, seeds: int) -> float:
-    """Measured env steps/s of one block on one core, interpolated in the number of seeds."""
-    rates = _table()["rates"]
-    row = rates.get(learner, rates["ppo"])
-    sizes = sorted(int(k) for k in row)
-    return float(np.interp(seeds, sizes, [row[str(k)] for k in sizes]))
+def rate(kind: str, seeds: int, task: str | None = None, source: measured.Rates | None = None) -> float:
+    """Env steps/s of one block of ``seeds`` seeds of this kind (:func:`rates.kind`) on one core."""
+    return (source or measured.current()).rate(kind, seeds, task)
 
 
-def episode_length(task_name: str, method: str) -> float:
-    lengths = _table()["lengths"].get(task_name, {})
-    if method in lengths:
-        return float(lengths[method])
-    return load_tasks()[task_name].max_episode_steps / 2
+def episode_length(task_name: str, method: str, setting: str | None = None,
+                   source: measured.Rates | None = None, tasks: dict | None = None) -> float:
+    length = (source or measured.current()).length(setting or task_name, task_name, method)
+    return float(length) if length is not None else (tasks or load_tasks())[task_name].max_episode_steps / 2
 
 
-def estimate_seconds(group) -> float:
-    """Estimated seconds of one block (a list of planned trials of one setting and method)."""
+def estimate_seconds(group, source: measured.Rates | None = None, tasks: dict | None = None) -> float:
+    """Estimated seconds of one block (a list of planned trials of one setting and method); ``tasks``:
+    ``load_tasks()`` where the caller has it (reading the tables costs more than the estimate)."""
+    source = source or measured.current()
     t = group[0]
     n = len(group)
-    kind = t.method.learner if t.method.trains else "eval"
-    kind = "ppo" if kind == "ppo_finetune" else kind
+    kind = measured.kind(t.method)
     episodes = t.episodes if t.method.trains else t.method.eval_episodes
-    length = episode_length(t.setting.task, t.method.name)
-    seconds = n * episodes * length / rate(kind, n)
+    length = episode_length(t.setting.task, t.method.name, t.setting.name, source, tasks)
+    seconds = n * episodes * length / source.rate(kind, n, t.setting.task)
     if t.method.trains:  # each seed's checkpoints run on their own EVAL_EPISODES-row environment
-        seconds += n * len(checkpoints(episodes)) * EVAL_EPISODES * length / rate("eval", EVAL_EPISODES)
-    fit = _table().get("fit", {}).get(t.method.learner)
+        seconds += (n * len(checkpoints(episodes)) * EVAL_EPISODES * length
+                    / source.rate("checkpoint", EVAL_EPISODES, t.setting.task))
+    fit = source.fit.get(t.method.learner)
     if fit and t.method.needs_demos:  # BC trains on the demonstrations before its evaluation episodes
-        seconds += n * fit * (t.setting.demo_pairs or load_tasks()[t.setting.task].demo_pairs)
+        seconds += n * fit * (t.setting.demo_pairs or (tasks or load_tasks())[t.setting.task].demo_pairs)
     if t.method.pretrain_episodes:
-        seconds += n * t.method.pretrain_episodes * episode_length(t.setting.task, "ppo") / rate("ppo", n)
+        seconds += (n * t.method.pretrain_episodes * episode_length(t.setting.task, "ppo", source=source, tasks=tasks)
+                    / source.rate("ppo", n, t.setting.task))
     if t.setting.noise:
-        seconds += n * len(t.setting.noise) * t.setting.noise_rollouts * 300 / NOISE_STEPS_PER_S
+        noise = source.points.get("noise")
+        seconds += (n * len(t.setting.noise) * t.setting.noise_rollouts * NOISE_STEPS_PER_ROLLOUT
+                    / (next(iter(noise.values())) if noise else NOISE_STEPS_PER_S))
     return seconds

@@ -1,0 +1,328 @@
+"""Measured speeds for the estimate: env steps/s of a block of S seeds on one core, episode lengths,
+a run's start-up, from measured records only.
+
+Where they come from, first found first (:func:`current`):
+
+1. ``suites calibrate`` (:mod:`suites.execution.timing`): each learner timed on this machine at a few
+   S, kept in the cache folder (``<cache>/rates.json``). A short timing runs faster than a full
+   block (DQfD's replay fills, episodes lengthen), so where a published run was made on the same
+   CPU model its in-run speed at its S scales the calibrated curve.
+2. A published run, ``results/published/*/timings.csv`` (:func:`block_timings` of a finished run):
+   each block's env steps, clock and seeds, and the run's wall time.
+3. Neither: ``suites/config/costs.toml``, rates measured on another machine type, and the estimate
+   says it is uncalibrated.
+
+Episode lengths come from the published runs' records when they hold the (setting, method) or
+(task, method), else from costs.toml, else half the task's step limit. Between the S a source
+measured, rates are interpolated; beyond, scaled by the batching gain of the calibration (or of
+costs.toml, which holds the benchmarks' S = 1, 5, 10, 20).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from suites.definition.registry import CONFIG_DIR
+from suites.store import phases
+from suites.store.runs import read_manifest, read_records
+
+COSTS_FILE = CONFIG_DIR / "costs.toml"
+PUBLISHED = Path(__file__).resolve().parents[2] / "results" / "published"
+CACHE_FILE = "rates.json"  # in the cache folder (runner.DEFAULT_CACHE, or --cache-dir)
+TIMINGS_FILE = "timings.csv"
+FORMAT = 1  # of rates.json: bumped when its fields change, so an old file is not misread
+
+
+def kind(method) -> str:
+    """What sets a block's speed: the learner and, for PPO, the RLBNK guide it consults every step
+    (a plug-in counts as PPO, the fixed policies as "eval"). ``method``: a Method or a manifest dict."""
+    get = method.get if isinstance(method, dict) else lambda k: getattr(method, k)
+    learner = get("learner")
+    if ":" in learner:
+        return "ppo"
+    if learner in ("ppo", "ppo_finetune"):
+        guide = get("guide")
+        return "ppo" if guide in (None, "", "none") else f"ppo_{guide}"
+    return "dqfd" if learner == "dqfd" else "eval"
+
+
+def _base(name: str) -> str:
+    return "ppo" if name.startswith("ppo") else name
+
+
+# ---------------------------------------------------------------- a finished run's blocks
+
+def run_cpus(manifest: dict) -> int:
+    """The CPUs a run's Ray had: its ``--num-cpus``, else the machine's."""
+    command = [str(a) for a in manifest.get("command") or []]
+    for i, arg in enumerate(command):
+        if arg == "--num-cpus" and i + 1 < len(command) and command[i + 1].isdigit():
+            return int(command[i + 1])
+        if arg.startswith("--num-cpus="):
+            return int(arg.split("=", 1)[1])
+    return int((manifest.get("machine") or {}).get("cpus") or 1)
+
+
+def block_timings(run_dir: Path) -> pd.DataFrame:
+    """One row per block of a finished run: what it ran (block, setting, task, method, learner, kind,
+    seeds = S, episodes per seed) and what that took on its own clock: ``env_steps`` of training (a
+    fixed policy: of its evaluation episodes), ``seconds`` (from the block's start to its last row),
+    of which ``checkpoint_seconds`` (greedy checkpoints, ``checkpoint_steps``) and ``noise_seconds``;
+    ``learn_seconds`` is the rest. The run's CPUs and wall time (``run_cpus``, ``run_seconds``) and the
+    ``cpu_model`` repeat on every row, so the file is whole on its own.
+
+    A block's clock is the learner's (``EpisodeRecord.wall_time``): it leaves out the worker's
+    set-up before the learner starts, which the run's start-up (:meth:`Rates.overhead`) absorbs."""
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    records = read_records(run_dir)
+    machine = manifest.get("machine") or {}
+    by_block: dict[str, list[dict]] = {}
+    for entry in (manifest.get("trials") or {}).values():
+        if "block" in entry:
+            by_block.setdefault(entry["block"], []).append(entry)
+    rows = []
+    for block, entries in by_block.items():
+        first = entries[0]
+        setting, method = first["setting"], first["method"]
+        seeds = sorted(e["seed"] for e in entries)
+        mine = records[(records["method"] == method["name"]) & records["seed"].isin(seeds)]
+        own = mine[mine["setting"] == setting["name"]]
+        if own.empty:
+            continue  # the block did not finish: nothing of it to time
+        train = own[own["phase"] == "train"]
+        checks = phases.checkpoint_rows(own, setting["name"])
+        noise = phases.noise_rows(mine, setting)
+        trains = not train.empty
+        if trains:
+            steps = int(train.groupby("seed")["env_steps"].max().sum())
+        else:
+            steps = int(phases.fixed_policy_rows(own, setting["name"])["length"].sum())
+        check_s = _checkpoint_seconds(train, checks)
+        ends = train.groupby("seed")["wall_time"].max() if trains else own.groupby("seed")["wall_time"].max()
+        noise_s = float(sum(max(float(rows["wall_time"].max()) - float(ends.get(seed, 0.0)), 0.0)
+                            for seed, rows in noise.groupby("seed")))
+        seconds = float(pd.concat([own["wall_time"], noise["wall_time"]]).max())
+        rows.append({
+            "block": block, "setting": setting["name"], "task": setting["task"], "method": method["name"],
+            "learner": method["learner"], "kind": kind(method), "seeds": len(seeds),
+            "episodes": int(first.get("episodes") or (method.get("eval_episodes") if not trains else 0)),
+            "env_steps": steps, "seconds": seconds, "checkpoint_steps": int(checks["length"].sum()),
+            "checkpoint_seconds": check_s, "noise_steps": int(noise["length"].sum()), "noise_seconds": noise_s,
+            "learn_seconds": max(seconds - check_s - noise_s, 1e-9),
+            "mean_length": float(train["length"].mean() if trains else own["length"].mean()),
+            "cpu_model": (first.get("worker") or {}).get("cpu_model") or machine.get("cpu_model", ""),
+            "run_cpus": run_cpus(manifest), "run_seconds": float(manifest.get("wall_time_s") or math.nan),
+        })
+    return pd.DataFrame(rows, columns=TIMING_COLUMNS)
+
+
+TIMING_COLUMNS = ["block", "setting", "task", "method", "learner", "kind", "seeds", "episodes", "env_steps",
+                  "seconds", "checkpoint_steps", "checkpoint_seconds", "noise_steps", "noise_seconds",
+                  "learn_seconds", "mean_length", "cpu_model", "run_cpus", "run_seconds"]
+
+
+def _checkpoint_seconds(train: pd.DataFrame, checks: pd.DataFrame) -> float:
+    """Seconds the block waited on greedy checkpoints: each runs from the training row it follows to
+    its own rows' ``wall_time`` (``suites.analysis.regression.checkpoint_seconds`` reads it so too)."""
+    if checks.empty:
+        return 0.0
+    at = train.set_index(["seed", "episode"])["wall_time"]
+    ends = checks.groupby(["seed", "after_episode"])["wall_time"].max()
+    starts = at.reindex(ends.index)
+    return float((ends - starts).clip(lower=0).fillna(0).sum())
+
+
+# ---------------------------------------------------------------- the rates
+
+@dataclass
+class Rates:
+    """Env steps/s per (kind, S) and what else the estimate needs, with where they came from."""
+
+    source: str  # one phrase for the dry-run's last line
+    calibrated: bool  # measured on this machine type, not the fallback table
+    points: dict[str, dict[int, float]]  # kind -> {S: env steps/s}; kinds: ppo, ppo_switch, ..., dqfd, eval, checkpoint
+    gain: dict[str, dict[int, float]]  # kind -> {S: rate}: only the shape in S counts
+    fit: dict[str, float] = field(default_factory=dict)  # learner -> seconds per demonstration pair and seed
+    lengths: dict[tuple[str, str], float] = field(default_factory=dict)  # (setting or task, method) -> steps
+    start_up: float = 0.0  # seconds of a run outside its blocks (Ray, artifacts, workers)
+
+    def rate(self, name: str, seeds: int, task: str | None = None) -> float:
+        """Env steps/s of a block of ``seeds`` seeds of this kind on one core, in ``task`` where a run
+        measured it there (a PLE game steps slower than CartPole)."""
+        # a kind nobody measured: its learner's; a checkpoint's or noise rollout's: a fixed policy's
+        wider = (name, _base(name), *(("eval",) if name in ("checkpoint", "noise") else ()), "ppo")
+        for key in dict.fromkeys(((f"{name}@{task}",) if task else ()) + wider):
+            if self.points.get(key):
+                plain = key.split("@")[0]
+                return _along(self.points[key], seeds, self.gain.get(plain) or self.gain.get(_base(plain)) or {})
+        raise KeyError(f"no rate for {name!r}")
+
+    def length(self, setting: str, task: str, method: str) -> float | None:
+        return self.lengths.get((setting, method), self.lengths.get((task, method)))
+
+
+def _along(points: dict[int, float], seeds: int, gain: dict[int, float]) -> float:
+    """``points`` at ``seeds``: interpolated between measured S; beyond them, the nearest measured
+    rate times the batching gain from there (flat without a gain curve)."""
+    sizes = sorted(points)
+    if sizes[0] <= seeds <= sizes[-1]:
+        return float(np.interp(seeds, sizes, [points[s] for s in sizes]))
+    near = sizes[0] if seeds < sizes[0] else sizes[-1]
+    if len(gain) < 2:
+        return float(points[near])
+    g = sorted(gain)
+    curve = lambda s: float(np.interp(s, g, [gain[k] for k in g]))  # noqa: E731 (flat beyond its own ends)
+    return float(points[near] * curve(seeds) / curve(near))
+
+
+@lru_cache(maxsize=1)
+def fallback_table() -> dict:
+    with open(COSTS_FILE, "rb") as fh:
+        return tomllib.load(fh)
+
+
+def _table_points() -> dict[str, dict[int, float]]:
+    table = fallback_table()["rates"]
+    return {name: {int(k): float(v) for k, v in row.items()} for name, row in table.items()}
+
+
+def fallback_lengths() -> dict[tuple[str, str], float]:
+    return {(task, method): float(v) for task, row in fallback_table()["lengths"].items() for method, v in row.items()}
+
+
+def published_timings(root: Path = PUBLISHED) -> pd.DataFrame:
+    files = sorted(Path(root).glob(f"*/{TIMINGS_FILE}"))
+    frames = [pd.read_csv(f).assign(run=f.parent.name) for f in files]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=[*TIMING_COLUMNS, "run"])
+
+
+def measured_points(timings: pd.DataFrame) -> dict[str, dict[int, float]]:
+    """Kind -> {S: all its blocks' training steps / learning seconds}; "checkpoint" at EVAL_EPISODES rows."""
+    from suites.definition.protocol import EVAL_EPISODES
+
+    out: dict[str, dict[int, float]] = {}
+    for by in (["kind"], ["kind", "task"]):  # a kind over all tasks, and in each task ("dqfd@catcher")
+        for keys, rows in timings.groupby([*by, "seeds"]):
+            seconds = rows["learn_seconds"].sum()
+            if seconds > 0 and rows["env_steps"].sum() > 0:
+                out.setdefault("@".join(keys[:-1]), {})[int(keys[-1])] = float(rows["env_steps"].sum() / seconds)
+    for name, steps, seconds, at in (("checkpoint", "checkpoint_steps", "checkpoint_seconds", EVAL_EPISODES),
+                                     ("noise", "noise_steps", "noise_seconds", 1)):
+        timed = timings[timings[seconds] > 0]
+        if not timed.empty:
+            out[name] = {at: float(timed[steps].sum() / timed[seconds].sum())}
+    return out
+
+
+def measured_lengths(timings: pd.DataFrame) -> dict[tuple[str, str], float]:
+    """Mean episode length by (setting, method) and by (task, method), weighted by episodes."""
+    out = {}
+    if timings.empty:
+        return out
+    t = timings.assign(steps=timings["mean_length"] * timings["episodes"] * timings["seeds"],
+                       n=timings["episodes"] * timings["seeds"])
+    for col in ("task", "setting"):
+        sums = t.groupby([col, "method"])[["steps", "n"]].sum()
+        out.update({key: float(r.steps / r.n) for key, r in sums.iterrows() if r.n > 0})
+    return out
+
+
+def start_up(timings: pd.DataFrame) -> float:
+    """A run's seconds outside its blocks: its wall time minus its blocks' seconds list-scheduled on its
+    CPUs (the median over published runs; 0 when none says)."""
+    from suites.execution.schedule import simulate
+
+    gaps = []
+    for _, rows in timings.groupby("run") if "run" in timings else []:
+        wall = float(rows["run_seconds"].iloc[0])
+        if math.isfinite(wall):
+            costs = sorted(rows["seconds"], reverse=True)
+            gaps.append(max(wall - simulate(costs, int(rows["run_cpus"].iloc[0])).makespan, 0.0))
+    return float(np.median(gaps)) if gaps else 0.0
+
+
+def read_cache(cache_dir: Path) -> dict | None:
+    path = Path(cache_dir) / CACHE_FILE
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("format") == FORMAT else None
+
+
+def write_cache(cache_dir: Path, data: dict) -> Path:
+    from suites.store.runs import atomic_write_bytes
+
+    path = Path(cache_dir) / CACHE_FILE
+    atomic_write_bytes(path, json.dumps({"format": FORMAT, **data}, indent=1, sort_keys=True).encode())
+    return path
+
+
+def default_cache() -> Path:
+    from suites.execution.runner import DEFAULT_CACHE  # lazily: the runner imports the estimate
+
+    return DEFAULT_CACHE
+
+
+def load(cache_dir: Path | None = None, published: Path = PUBLISHED, cpu_model: str | None = None) -> Rates:
+    """The rates the estimate uses now (see the module's docstring for the order)."""
+    from suites.execution.provenance import cpu_model as this_cpu
+
+    here = cpu_model or this_cpu()
+    cache = read_cache(cache_dir if cache_dir is not None else default_cache())
+    if cache is not None and cache.get("cpu_model") != here:
+        cache = None  # a shared cache folder calibrated on another machine type
+    timings = published_timings(published)
+    table = _table_points()
+    table_fit = {k: float(v) for k, v in fallback_table().get("fit", {}).items()}
+    lengths = {**fallback_lengths(), **measured_lengths(timings)}
+    runs = ", ".join(sorted(set(timings["run"]))) if not timings.empty else ""
+    measured = measured_points(timings)
+    if cache is not None:
+        points = {name: {int(k): float(v) for k, v in row.items()} for name, row in cache["rates"].items()}
+        same = timings[timings["cpu_model"] == here]
+        scale = in_run_scale(points, measured_points(same)) if not same.empty else {}
+        # the calibration is CartPole's; a task the published run measured keeps its in-run ratio to it
+        tasks = {name: points.get(name.split("@")[0]) or points.get(_base(name.split("@")[0])) for name in scale}
+        scaled = {name: {s: r * scale.get(name, 1.0) for s, r in row.items()} for name, row in points.items()}
+        scaled.update({name: {s: r * scale[name] for s, r in curve.items()} for name, curve in tasks.items()
+                       if "@" in name and curve})
+        note = (f", scaled to in-run speed by the published {', '.join(sorted(set(same['run'])))}" if scale
+                else " (no published run on this CPU model: short timings, a full run may be slower)")
+        return Rates(f"calibrated on this machine ({cache.get('at', '?')}, `suites calibrate`){note}", True,
+                     scaled, points, {**table_fit, **cache.get("fit", {})}, lengths, start_up(timings))
+    if measured:
+        cpus = sorted(set(timings["cpu_model"].astype(str)))
+        other = "" if here in cpus else f"; not this machine's CPU ({here}): run `python -m suites calibrate`"
+        return Rates(f"measured in the published {runs} on {', '.join(cpus)}{other}", here in cpus,
+                     {**table, **measured}, table, table_fit, lengths, start_up(timings))
+    return Rates("UNCALIBRATED: suites/config/costs.toml, rates of another machine type; run `python -m suites "
+                 "calibrate` for this machine's", False, table, table, table_fit, lengths, 0.0)
+
+
+def in_run_scale(calibrated: dict[str, dict[int, float]], in_run: dict[str, dict[int, float]]) -> dict[str, float]:
+    """Per kind: the published run's rate over the calibrated one at the S the run measured (their
+    geometric mean over its S)."""
+    out = {}
+    for name, row in in_run.items():
+        plain = name.split("@")[0]
+        curve = calibrated.get(plain) or calibrated.get(_base(plain))
+        if curve:
+            ratios = [r / _along(curve, s, {}) for s, r in row.items()]
+            out[name] = float(np.exp(np.mean(np.log(ratios))))
+    return out
+
+
+@lru_cache(maxsize=4)
+def current(cache_dir: str | None = None) -> Rates:
+    """:func:`load`, once per process and cache folder."""
+    return load(Path(cache_dir) if cache_dir is not None else None)

@@ -1,0 +1,140 @@
+"""``python -m suites calibrate``: each learner timed on this machine, for the estimate.
+
+PPO (plain and with each RLBNK guide), DQfD, a fixed policy's evaluation and a learner's greedy
+checkpoint, at a few seeds per block S, each through the learner's own code on CartPole, plus BC's
+fit per demonstration pair; about half a minute in all. The same timings run at once on every CPU
+this process may use (one torch thread each), because a run keeps every core busy and a core beside
+busy ones is slower (memory traffic). The rates, medians over those copies, go to
+``<cache>/rates.json`` with the CPU model (:mod:`suites.execution.rates` reads them).
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+
+import numpy as np
+
+PPO_SEEDS = (1, 5, 10)
+DQFD_SEEDS = (1, 5, 10)
+GUIDE_SEEDS = 5  # a guide's cost is per step: one S, the rest from PPO's batching gain
+EVAL_SEEDS = (1, 10)
+PPO_UPDATE = 500  # steps per seed between updates here (2000 in a run): the update's cost per step is the same
+STEPS_PER_SEED = {"ppo": 2 * PPO_UPDATE + 1, "dqfd": 1_000}  # PPO: two updates; DQfD updates every step
+BUDGET_S = 2.5  # a timing stops here even short of its steps (a slow machine stays under a minute)
+DEMO_PAIRS = 2_000
+FIT_PAIRS = 300  # BC's fit is timed on this many of them
+DQFD_PRETRAIN = 100  # pre-training updates before the timed steps (a real block's are in its clock)
+
+
+def _steps_per_s(stream, seeds: int, steps_per_seed: int, budget: float = BUDGET_S) -> float:
+    """Run a learner's (seed, record) stream until every seed has ``steps_per_seed`` env steps, or for
+    ``budget`` seconds (a PPO timing still runs to its first update: it is part of the cost)."""
+    latest = np.zeros(seeds, dtype=np.int64)
+    start = time.perf_counter()
+    for i, record in stream:
+        latest[i] = record.env_steps
+        if latest.min() >= steps_per_seed or (time.perf_counter() - start > budget and latest.min() > PPO_UPDATE):
+            break
+    return float(latest.sum() / (time.perf_counter() - start))
+
+
+def _demos():
+    from suites.envs.cartpole import make_cartpole
+    from suites.execution.demos import collect
+    from suites.experts import load_expert
+
+    policy, _ = load_expert("cartpole", "ppo")
+    return collect(policy, make_cartpole(), DEMO_PAIRS, 0, {"task": "cartpole"})
+
+
+def time_learners(_job: int = 0) -> dict:
+    """One copy of every timing: {"rates": {kind: {S: env steps/s}}, "fit": {"bc": s per pair and seed}}."""
+    from baselines.bc import BCConfig, train_bc
+    from baselines.dqfd import DQfD, DQfDConfig
+    from baselines.expert import evaluate
+    from baselines.ppo import PPO, PPOConfig
+    from baselines.mlp import set_torch_threads
+    from rlbnk.abstraction import Abstraction
+    from rlbnk.knowledge import KnowledgeModule
+    from rlbnk.policies import ConcatPolicy, SwitchPolicy
+    from suites.definition.protocol import EVAL_EPISODES
+    from suites.envs.vector import VectorCartPole
+    from suites.execution.evaluation import greedy_episodes
+    from suites.experts import load_expert
+
+    set_torch_threads()
+    demos = _demos()
+    module = KnowledgeModule.fit(Abstraction(["x", "x_dot", "theta", "theta_dot"], [0.15, 0.8, 0.06, 0.0]),
+                                 demos.obs, demos.actions, 2)
+    rates: dict[str, dict[int, float]] = {}
+    for s in PPO_SEEDS:
+        agent = PPO(4, 2, PPOConfig(update_timestep=PPO_UPDATE), seeds=list(range(s)))
+        rates.setdefault("ppo", {})[s] = _steps_per_s(agent.learn(VectorCartPole(s), 10**6), s, STEPS_PER_SEED["ppo"])
+    for name, guide in (("ppo_switch", SwitchPolicy(module)), ("ppo_concat", ConcatPolicy(module))):
+        agent = PPO(4, 2, PPOConfig(update_timestep=PPO_UPDATE), seeds=list(range(GUIDE_SEEDS)), guide=guide)
+        rates[name] = {GUIDE_SEEDS: _steps_per_s(agent.learn(VectorCartPole(GUIDE_SEEDS), 10**6), GUIDE_SEEDS,
+                                                 STEPS_PER_SEED["ppo"])}
+    for s in DQFD_SEEDS:
+        agent = DQfD(4, 2, DQfDConfig(pretrain_steps=DQFD_PRETRAIN), seeds=list(range(s)), demos=demos)
+        agent.pretrain()
+        rates.setdefault("dqfd", {})[s] = _steps_per_s(agent.learn(VectorCartPole(s), 10**6), s, STEPS_PER_SEED["dqfd"])
+    expert, _ = load_expert("cartpole", "ppo")
+    for s in EVAL_SEEDS:
+        act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731 (one row at a time, as trial._Rows)
+        rates.setdefault("eval", {})[s] = _eval_rate(evaluate, act, VectorCartPole, s)
+    policy = PPO(4, 2, PPOConfig(), seeds=[0]).policy(0)
+    venv, steps, start = VectorCartPole(EVAL_EPISODES), 0, time.perf_counter()
+    while time.perf_counter() - start < 0.5:
+        steps += int(greedy_episodes(policy.decide_batch, venv, list(range(EVAL_EPISODES)))["length"].sum())
+    rates["checkpoint"] = {EVAL_EPISODES: steps / (time.perf_counter() - start)}
+    start = time.perf_counter()
+    train_bc(_first(demos, FIT_PAIRS), 2, BCConfig(), 0)
+    return {"rates": rates, "fit": {"bc": (time.perf_counter() - start) / FIT_PAIRS}}
+
+
+def _first(demos, n: int):
+    """The first ``n`` pairs, as the object train_bc reads (``obs`` and ``actions``)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(obs=demos.obs[:n], actions=demos.actions[:n])
+
+
+def _eval_rate(evaluate, act, make_venv, seeds: int, episodes: int = 4) -> float:
+    """Env steps/s of the fixed policies' loop: ``episodes`` whole episodes per row."""
+    start, steps = time.perf_counter(), 0
+    for _, record in evaluate(act, make_venv(seeds), episodes, list(range(seeds))):
+        steps += record.length
+        if time.perf_counter() - start > BUDGET_S:
+            break
+    return steps / (time.perf_counter() - start)
+
+
+def usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def calibrate(jobs: int | None = None, log=print) -> dict:
+    """Every timing, on ``jobs`` processes at once (default: the usable CPUs); the median of each."""
+    from suites.execution.provenance import cpu_model
+
+    jobs = jobs or usable_cpus()
+    log(f"calibrate: timing ppo, ppo with each guide, dqfd, evaluation, checkpoints and bc's fit on {jobs} "
+        f"CPU(s) at once ...")
+    began = time.perf_counter()
+    if jobs == 1:
+        copies = [time_learners()]
+    else:
+        with ProcessPoolExecutor(jobs, mp_context=get_context("spawn")) as pool:
+            copies = list(pool.map(time_learners, range(jobs)))
+    rates = {name: {str(s): statistics.median(c["rates"][name][s] for c in copies) for s in row}
+             for name, row in copies[0]["rates"].items()}
+    fit = {name: statistics.median(c["fit"][name] for c in copies) for name in copies[0]["fit"]}
+    return {"rates": rates, "fit": fit, "cpu_model": cpu_model(), "jobs": jobs,
+            "seconds": round(time.perf_counter() - began, 1), "at": time.strftime("%Y-%m-%d %H:%M")}

@@ -1,0 +1,209 @@
+"""The run as a schedule: list scheduling, block sizes from the simulation, measured rates and the
+estimate against a run's clocks. No training: plans, hand-made cases and a hand-made run folder."""
+
+import json
+
+import pandas as pd
+import pytest
+
+from suites.definition.registry import load_suite
+from suites.execution import cost, rates
+from suites.execution.runner import MAX_BLOCK, blocks, plan
+from suites.execution.schedule import Pair, block_sizes, order, simulate, split
+from suites.store import runs
+
+
+@pytest.fixture
+def no_calibration(tmp_path, monkeypatch):
+    """The rates a checkout without a calibration uses (published timings, else the fallback table),
+    whatever this machine's cache holds."""
+    source = rates.load(cache_dir=tmp_path / "empty-cache")
+    monkeypatch.setattr(rates, "current", lambda cache_dir=None: source)
+    return source
+
+
+def test_list_scheduling_on_hand_made_cases():
+    s = simulate([3, 3, 2, 2, 2], cpus=2)  # the classic case where most-expensive-first is not optimal
+    assert s.starts == (0, 0, 3, 3, 5) and s.cpu_of == (0, 1, 0, 1, 0)
+    assert s.makespan == 7 and s.work == 12 and s.lower_bound == 6 and s.bound_kind == "work / CPUs"
+    assert s.critical_path() == [0, 2, 4]
+    one = simulate([5, 1, 1], cpus=1)
+    assert one.makespan == 7 == one.lower_bound and one.critical_path() == [0, 1, 2]
+    wide = simulate([4, 9, 1], cpus=8)  # more CPUs than blocks: the longest block is the run
+    assert wide.makespan == 9 == wide.lower_bound and wide.bound_kind == "longest block"
+    assert wide.critical_path() == [1]
+    assert order([2.0, 5.0, 2.0, 7.0]) == [3, 1, 0, 2]  # most expensive first, ties in plan order
+    assert simulate([], cpus=3).makespan == 0.0
+
+
+def test_near_equal_block_sizes():
+    assert block_sizes(13, 2) == [6, 7] and block_sizes(20, 3) == [7, 6, 7] and block_sizes(4, 4) == [1] * 4
+
+
+def test_split_cuts_a_costly_pair_only_when_the_schedule_gains():
+    def cost(key, size):  # 10 s of set-up per block, then 5 s a seed: larger blocks do less work
+        return 10 + 5 * size
+
+    one = [Pair("a", 4, 1, 4)]
+    assert split(one, cpus=1, cost=cost) == {"a": 1}  # one CPU: the least work
+    assert split(one, cpus=2, cost=cost) == {"a": 2}  # 20 s on two CPUs beats 30 s on one
+    # a long pair beside short ones: only the long one is cut
+    pairs = [Pair("long", 4, 1, 4), *(Pair(f"short{i}", 1, 1, 1) for i in range(4))]
+    got = split(pairs, cpus=4, cost=lambda key, size: 100 * size if key == "long" else 50)
+    assert got["long"] == 4 and all(got[f"short{i}"] == 1 for i in range(4))
+    fixed = [Pair("plugin", 3, 3, 3)]  # one seed a block, whatever the CPUs
+    assert split(fixed, cpus=1, cost=cost) == {"plugin": 3}
+
+
+@pytest.mark.parametrize("cpus", [2, 16, 64, 256])
+def test_all_20_seeds_is_within_115_percent_of_its_lower_bound(cpus, no_calibration):
+    the_plan = plan(load_suite("all"), seeds=20)
+    groups = blocks(the_plan.trials, cpus)
+    assert sum(map(len, groups)) == len(the_plan.trials) and max(map(len, groups)) <= MAX_BLOCK
+    costs = [cost.estimate_seconds(g) for g in groups]
+    s = simulate([costs[i] for i in order(costs)], cpus)
+    assert s.makespan <= 1.15 * s.lower_bound, (cpus, s.makespan, s.lower_bound)
+    if cpus == 64:  # the old rule's longest block, DQfD's 10 seeds, ran past work / CPUs: now it is cut
+        dqfd = [len(g) for g in groups if g[0].method.name == "dqfd" and g[0].setting.name == "cartpole"]
+        assert max(dqfd) < 10
+
+
+def test_blocks_keep_their_constraints(no_calibration, tmp_path):
+    the_plan = plan(load_suite("normal"), seeds=5)
+    assert {len(g) for g in blocks(the_plan.trials, cpus=2, seeds_per_trial=2)} == {1, 2}  # 5 seeds: 2 + 1 + 2
+    for cpus in (1, 2, 64):
+        for group in blocks(the_plan.trials, cpus):
+            assert len({(t.setting.name, t.method.name) for t in group}) == 1
+            assert [t.seed for t in group] == sorted(t.seed for t in group)
+
+
+def test_dry_run_prints_the_schedule(no_calibration):
+    text = plan(load_suite("normal"), seeds=5).describe(cpus=2)
+    lines = text.splitlines()
+    assert lines[0].startswith("suite normal: 120 trials")
+    assert any(line.startswith("schedule on 2 CPUs") and "lower bound" in line and "x the bound" in line
+               for line in lines)
+    assert any(line.startswith("critical path") for line in lines)
+    assert lines[-1].startswith("rates: ")
+
+
+def test_a_plan_with_no_trials_says_so(no_calibration):
+    import dataclasses
+
+    the_plan = dataclasses.replace(plan(load_suite("normal"), seeds=1), trials=())
+    assert "no trials to run" in the_plan.describe(cpus=2)
+
+
+def test_rates_interpolate_and_extrapolate_with_the_batching_gain():
+    source = rates.Rates("test", True, points={"dqfd": {5: 1000.0}, "eval": {1: 10.0, 10: 100.0}},
+                         gain={"dqfd": {1: 1.0, 5: 2.0, 10: 3.0}})
+    assert source.rate("dqfd", 5) == 1000.0
+    assert source.rate("dqfd", 10) == pytest.approx(1500.0) and source.rate("dqfd", 1) == pytest.approx(500.0)
+    assert source.rate("eval", 4) == pytest.approx(40.0) and source.rate("eval", 20) == 100.0  # flat: no gain
+    assert source.rate("checkpoint", 10) == 100.0  # unmeasured: a fixed policy's
+    assert source.rate("dqfd", 5, task="catcher") == 1000.0
+    source.points["dqfd@catcher"] = {5: 400.0}
+    assert source.rate("dqfd", 10, task="catcher") == pytest.approx(600.0)
+
+
+def fake_run(path, cpu="Test CPU 1"):
+    """A finished run of two blocks, seeds 0-1 of cartpole/ppo and seed 0 of cartpole/expert, with
+    clocks chosen by hand."""
+    rows = []
+    for seed in (0, 1):
+        for e, (steps, wall) in enumerate([(100, 1.0), (250, 3.0), (400, 4.0 + seed)], start=1):
+            rows.append({"setting": "cartpole", "method": "ppo", "seed": seed, "phase": "train", "after_episode": 0,
+                         "episode": e, "env_steps": steps, "length": 150 if e > 1 else 100, "wall_time": wall})
+        # a checkpoint after episode 2: from the training row's 3.0 s to its rows' 3.5 s
+        rows += [{"setting": "cartpole", "method": "ppo", "seed": seed, "phase": "eval", "after_episode": 2,
+                  "episode": k, "env_steps": 250, "length": 50, "wall_time": 3.5} for k in (1, 2)]
+    rows += [{"setting": "cartpole", "method": "expert", "seed": 0, "phase": "eval", "after_episode": 0,
+              "episode": k, "env_steps": 500 * k, "length": 500, "wall_time": 0.5 * k} for k in (1, 2)]
+    frame = pd.DataFrame(rows).assign(suite="normal", true_return=1.0, agent_return=1.0, knowledge_share=0.0)
+    for col in runs.COLUMNS:
+        if col not in frame:
+            frame[col] = float("nan")
+    path.mkdir()
+    frame[runs.COLUMNS].to_parquet(path / "records.parquet")
+    setting = {"name": "cartpole", "task": "cartpole", "noise": []}
+    ppo = {"name": "ppo", "learner": "ppo", "guide": "none", "eval_episodes": 10}
+    expert = {"name": "expert", "learner": "expert", "guide": "none", "eval_episodes": 2}
+    trials = {f"cartpole__ppo__seed{s}": {"block": "cartpole__ppo__seeds0-1", "setting": setting, "method": ppo,
+                                          "seed": s, "episodes": 3, "worker": {"cpu_model": cpu}}
+              for s in (0, 1)}
+    trials["cartpole__expert__seed0"] = {"block": "cartpole__expert__seeds0", "setting": setting, "method": expert,
+                                         "seed": 0, "episodes": 2, "worker": {"cpu_model": cpu}}
+    manifest = {"run_format": runs.RUN_FORMAT, "status": "finished", "wall_time_s": 20.0,
+                "command": ["suites", "run", "normal", "--num-cpus", "2"],
+                "machine": {"cpu_model": cpu, "cpus": 8}, "plan": {"suite": "normal", "seeds": 2}, "trials": trials}
+    (path / "manifest.json").write_text(json.dumps(manifest))
+    return path
+
+
+def test_block_timings_read_a_runs_clocks(tmp_path):
+    t = rates.block_timings(fake_run(tmp_path / "run")).set_index("block")
+    ppo, expert = t.loc["cartpole__ppo__seeds0-1"], t.loc["cartpole__expert__seeds0"]
+    assert (ppo.seeds, ppo.kind, ppo.env_steps, ppo.seconds) == (2, "ppo", 800, 5.0)  # seed 1 ends last
+    assert ppo.checkpoint_seconds == pytest.approx(1.0) and ppo.checkpoint_steps == 200
+    assert ppo.learn_seconds == pytest.approx(4.0) and ppo.mean_length == pytest.approx(400 / 3)
+    assert (expert.seeds, expert.kind, expert.env_steps, expert.seconds) == (1, "eval", 1000, 1.0)
+    assert (ppo.run_cpus, ppo.run_seconds, ppo.cpu_model) == (2, 20.0, "Test CPU 1")
+
+
+def test_rates_come_from_calibration_then_published_timings_then_the_table(tmp_path):
+    published = tmp_path / "published"
+    (published / "normal-2").mkdir(parents=True)
+    rates.block_timings(fake_run(tmp_path / "run")).to_csv(published / "normal-2" / "timings.csv", index=False)
+    from_run = rates.load(tmp_path / "no-cache", published, cpu_model="Test CPU 1")
+    assert from_run.calibrated and "published normal-2" in from_run.source
+    assert from_run.points["ppo"] == {2: pytest.approx(800 / 4.0)} and from_run.points["eval"] == {1: 1000.0}
+    assert from_run.points["checkpoint"] == {10: pytest.approx(200.0)}
+    assert from_run.length("cartpole", "cartpole", "ppo") == pytest.approx(400 / 3)
+    # its wall time less its blocks scheduled on its 2 CPUs (5 s and 1 s): the start-up
+    assert from_run.start_up == pytest.approx(15.0)
+    elsewhere = rates.load(tmp_path / "no-cache", published, cpu_model="Other CPU")
+    assert not elsewhere.calibrated and "not this machine's CPU" in elsewhere.source
+
+    cache = tmp_path / "cache"
+    rates.write_cache(cache, {"rates": {"ppo": {"1": 50.0, "2": 100.0, "4": 150.0}}, "fit": {"bc": 0.002},
+                              "cpu_model": "Test CPU 1", "at": "now"})
+    calibrated = rates.load(cache, published, cpu_model="Test CPU 1")
+    assert calibrated.source.startswith("calibrated on this machine") and calibrated.fit["bc"] == 0.002
+    # the published run ran PPO at 200 steps/s at S = 2, twice the short timing: the curve doubles
+    assert calibrated.rate("ppo", 4) == pytest.approx(300.0) and calibrated.rate("ppo", 1) == pytest.approx(100.0)
+    assert rates.load(cache, published, cpu_model="Other CPU").source == elsewhere.source  # not this machine's
+
+    nothing = rates.load(tmp_path / "no-cache", tmp_path / "no-published")
+    assert not nothing.calibrated and nothing.source.startswith("UNCALIBRATED")
+
+
+def test_the_estimate_against_a_finished_runs_clocks(tmp_path):
+    from suites.execution.accuracy import estimate_vs_measured
+
+    source = rates.Rates("hand-made", True, points={"ppo": {2: 100.0}, "eval": {1: 1000.0}, "checkpoint": {10: 200.0}},
+                         gain={}, lengths={("cartpole", "ppo"): 400 / 3, ("cartpole", "expert"): 500.0}, start_up=15.0)
+    text = estimate_vs_measured(fake_run(tmp_path / "run"), source)
+    lines = text.splitlines()
+    assert lines[0].startswith("run: 2 blocks on 2 CPUs; rates hand-made")
+    # the plan's evaluation episodes (not the fake run's 2) x 500 steps at 1000 steps/s, against 1 s measured
+    episodes = next(t.method.eval_episodes for t in plan(load_suite("normal"), seeds=2).trials
+                    if t.method.name == "expert")
+    expert = next(line.split() for line in lines if line.strip().startswith("cartpole__expert__seeds0"))
+    assert expert[2:] == ["0:01", f"{episodes * 500 / 1000:.2f}"]
+    assert lines[-1].startswith("wall: measured 0:20; expected ")
+
+
+def test_calibrate_times_every_kind_and_the_estimate_uses_it(tmp_path, monkeypatch):
+    from suites.execution import timing
+
+    for name, value in {"PPO_UPDATE": 20, "BUDGET_S": 0.05, "DEMO_PAIRS": 200, "FIT_PAIRS": 20, "DQFD_PRETRAIN": 2,
+                        "PPO_SEEDS": (1, 2), "DQFD_SEEDS": (1, 2), "GUIDE_SEEDS": 2}.items():
+        monkeypatch.setattr(timing, name, value)
+    monkeypatch.setattr(timing, "STEPS_PER_SEED", {"ppo": 41, "dqfd": 20})
+    result = timing.calibrate(jobs=1, log=lambda line: None)
+    assert set(result["rates"]) == {"ppo", "ppo_switch", "ppo_concat", "dqfd", "eval", "checkpoint"}
+    assert all(r > 0 for row in result["rates"].values() for r in row.values()) and result["fit"]["bc"] > 0
+    rates.write_cache(tmp_path, result)
+    source = rates.load(tmp_path, tmp_path / "no-published")
+    assert source.calibrated and source.source.startswith("calibrated on this machine")
+    assert source.rate("ppo", 2) == pytest.approx(result["rates"]["ppo"]["2"])
