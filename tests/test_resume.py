@@ -1,8 +1,10 @@
 """Real runs killed with SIGKILL end with the records of an uninterrupted run: a killed driver by
-``--resume``, a killed trial worker by the retry (one progress line, the cause in the manifest)."""
+``--resume``, a killed trial worker by the retry (one progress line, the cause in the manifest); a
+run stopped by Ctrl-C says so in one line and resumes the same way."""
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -75,6 +77,46 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(uninterrupted, tmp_path
         assert (broken_dir / "trials" / name).stat().st_mtime_ns == mtime
     pd.testing.assert_frame_equal(records(broken_dir), records(uninterrupted))
     assert not list((broken_dir / "trials").glob("*.tmp"))
+
+
+@pytest.mark.slow
+def test_ctrl_c_is_an_interruption_and_resume_goes_on(uninterrupted, tmp_path):
+    """SIGINT to the run's process group, as a terminal's Ctrl-C sends it: one line, exit 130, the
+    manifest says interrupted (no failed trials), and --resume ends with an uninterrupted run's records."""
+    run_dir = tmp_path / "stopped"
+    proc = start(*ARGS, "--out", str(run_dir))
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and len(list((run_dir / "trials").glob("*.parquet"))) < 2:
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        kill_session(proc)
+    assert proc.returncode == 130, out
+    last = out.splitlines()[-1]
+    match = re.fullmatch(r"interrupted: (\d+) of 48 trials finished; resume with python -m suites run normal "
+                         r"--resume (.+)", last)
+    assert match and match.group(2) == str(run_dir), out
+    assert "Traceback" not in out and "failed" not in out and "KeyboardInterrupt" not in out, out
+    finished = sorted(p.stem for p in (run_dir / "trials").glob("*.parquet"))
+    assert int(match.group(1)) == len(finished) >= 2
+    assert not list((run_dir / "trials").glob("*.error"))
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted" and "failed_trials" not in manifest
+    assert len(manifest["unfinished_trials"]) == 48 - len(finished)
+
+    resumed = start(*ARGS[:2], "--resume", str(run_dir), "--num-cpus", "2", "--no-report")
+    try:
+        out, _ = resumed.communicate(timeout=600)
+    finally:
+        kill_session(resumed)
+    assert resumed.returncode == 0, out
+    assert f"{len(finished)} finished trials kept" in out
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["status"] == "finished" and manifest["failed_trials"] == []
+    assert "unfinished_trials" not in manifest
+    pd.testing.assert_frame_equal(records(run_dir), records(uninterrupted))
 
 
 def trial_worker(proc) -> int | None:

@@ -37,7 +37,8 @@ from suites.definition.schema import DefinitionError, Place, check_value, read_f
 
 __all__ = ["DefinitionError", "Task", "Method", "Setting", "Suite", "load_tasks", "load_methods", "load_suite",
            "list_suites", "load_hyperparams", "config_class", "noise_setting_name", "noise_names", "suite_named",
-           "is_suite_path", "read_definitions", "extended", "definitions_digest"]
+           "is_suite_path", "read_definitions", "extended", "definitions_digest", "MAX_SEEDS", "MAX_EPISODES",
+           "MAX_TRIALS"]
 
 PACKAGE = Path(__file__).resolve().parent.parent
 DEFS_DIR = PACKAGE / "defs"
@@ -60,6 +61,11 @@ ESTIMATORS = ("mle", "bdeu")
 THRESHOLD_SOURCES = ("niw", "paper")
 ENVS = ("cartpole", "catcher", "flappybird")
 PHYSICS_FIELDS = ("pole_length", "cart_mass", "pole_mass", "gravity", "force_mag", "tau")  # suites.envs.cartpole.PHYSICS
+# Limits of a plan, checked before it is built (building is linear in its trials):
+MAX_SEEDS = 9_000  # a trial seed's environment seeds stay apart from every other seed's below it
+# (the layout: suites.execution.trial's offsets)
+MAX_EPISODES = 100_000  # per trial: a seed's records are held in memory until the seed finishes
+MAX_TRIALS = 100_000  # settings x methods x seeds: the manifest keeps one entry per trial
 DEMO_MODES = ("shared", "per_seed")  # one demonstration set for all seeds (the paper) or one per seed
 OBS_NORMS = ("none", "ranges")  # network inputs: raw, or each coordinate mapped from the task's obs range to [-1, 1]
 # setting fields a `cross` table may vary; the short names make the generated setting names
@@ -363,7 +369,7 @@ class Setting:
 
     name: str
     task: str
-    episodes: int = field(metadata=rule(minimum=1))
+    episodes: int = field(metadata=rule(minimum=1, maximum=MAX_EPISODES))
     methods: tuple[str, ...] = field(metadata=rule(read=False))  # the setting's own list or the suite's
     physics: dict = field(default_factory=dict, metadata=rule(read=False))
     source_physics: dict = field(default_factory=dict, metadata=rule(read=False))
@@ -409,10 +415,10 @@ class Suite:
     name: str = field(metadata=rule(read=False))
     path: Path = field(metadata=rule(read=False))
     description: str = ""
-    seeds: int = field(default=5, metadata=rule(minimum=1))
+    seeds: int = field(default=5, metadata=rule(minimum=1, maximum=MAX_SEEDS))
     settings: tuple[Setting, ...] = field(default=(), metadata=rule(read=False))
-    smoke_seeds: int = field(default=1, metadata=rule(key="smoke.seeds", minimum=1))
-    smoke_episodes: int = field(default=20, metadata=rule(key="smoke.episodes", minimum=1))
+    smoke_seeds: int = field(default=1, metadata=rule(key="smoke.seeds", minimum=1, maximum=MAX_SEEDS))
+    smoke_episodes: int = field(default=20, metadata=rule(key="smoke.episodes", minimum=1, maximum=MAX_EPISODES))
     smoke_params: dict = field(default_factory=dict, metadata=rule(key="smoke.params"))
     smoke_noise_rollouts: int = field(default=20, metadata=rule(key="smoke.noise_rollouts", minimum=1))
     definitions: dict = field(default_factory=dict, metadata=rule(read=False))  # a suite file's own tasks and
@@ -446,8 +452,11 @@ def list_suites() -> list[str]:
 
 
 def _physics(place: Place, table: Any, task: Task) -> dict:
-    allowed = PHYSICS_FIELDS if task.env == "cartpole" else ()
-    table = table_of(place, table, allowed)
+    if task.env != "cartpole" and table:  # the PLE games have no physics to set: say so, not "allowed: " and nothing
+        env = "" if task.env == task.name else f" (a {task.env} task)"
+        place.fail(place.where, f"task {task.name!r}{env} has no physics to set; physics applies to cartpole "
+                                f"tasks ({', '.join(PHYSICS_FIELDS)})")
+    table = table_of(place, table, PHYSICS_FIELDS)
     values = {k: check_value(place, k, v, float, minimum=1e-6) for k, v in table.items()}
     for k, v in values.items():
         if not math.isfinite(v):

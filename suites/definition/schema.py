@@ -26,11 +26,12 @@ class DefinitionError(Exception):
 
 
 def rule(*, key: str | None = None, choices: tuple | None = None, minimum: float | None = None,
-         read: bool = True, default: Any = MISSING) -> dict:
-    """Field metadata: ``key`` the TOML key (dotted for a sub-table's), ``choices``/``minimum`` what is
-    allowed, ``read=False`` for a field the loader fills in itself (a table's name, derived values),
+         maximum: float | None = None, read: bool = True, default: Any = MISSING) -> dict:
+    """Field metadata: ``key`` the TOML key (dotted for a sub-table's), ``choices``/``minimum``/``maximum``
+    what is allowed, ``read=False`` for a field the loader fills in itself (a table's name, derived values),
     ``default`` the value when the file leaves the key out, for a field the dataclass itself requires."""
-    return {"schema": {"key": key, "choices": choices, "minimum": minimum, "read": read, "default": default}}
+    return {"schema": {"key": key, "choices": choices, "minimum": minimum, "maximum": maximum, "read": read,
+                       "default": default}}
 
 
 _KIND_NAMES = {int: "an integer", float: "a number", str: "a string", bool: "true/false", list: "a list",
@@ -94,7 +95,7 @@ def _kind(annotation) -> tuple[type, type | None]:
 
 
 def check_value(place: Place, key: str, value: Any, kind: type, choices: tuple | None = None,
-                minimum: float | None = None, element: type | None = None) -> Any:
+                minimum: float | None = None, element: type | None = None, maximum: float | None = None) -> Any:
     """``value`` (found at ``key`` of ``place``) as ``kind``, or a one-line error."""
     name = place.name(key)
     is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
@@ -111,6 +112,8 @@ def check_value(place: Place, key: str, value: Any, kind: type, choices: tuple |
         place.fail(name, f"{value!r} is not allowed; allowed: {', '.join(map(str, choices))}")
     if minimum is not None and value < minimum:
         place.fail(name, f"must be >= {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        place.fail(name, f"must be <= {maximum:,}, got {value!r}")
     return value
 
 
@@ -169,5 +172,6 @@ def read_fields(cls, place: Place, table: Any, extra: tuple[str, ...] = (), give
                 spot.fail_here(k, "required field is missing")
             continue
         kind, element = _kind(hints[f.name])
-        out[f.name] = check_value(spot, k, source[k], kind, spec.get("choices"), spec.get("minimum"), element)
+        out[f.name] = check_value(spot, k, source[k], kind, spec.get("choices"), spec.get("minimum"), element,
+                                  spec.get("maximum"))
     return out

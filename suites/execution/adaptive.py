@@ -31,8 +31,8 @@ from suites.analysis.claims.spending import SPENDING, looks
 from suites.analysis.claims.variants import with_variants
 from suites.analysis.per_seed import per_seed_table
 from suites.definition.claims import Claim, load_claims
-from suites.definition.registry import Suite, load_tasks, noise_setting_name
-from suites.execution.runner import RunError, execute, plan
+from suites.definition.registry import MAX_SEEDS, Suite, load_tasks, noise_setting_name
+from suites.execution.runner import LIMITS, RunError, execute, plan
 from suites.store import runs
 
 DEFAULT_MAX_SEEDS = 30
@@ -93,6 +93,8 @@ def replay(run_dir: Path, suite: Suite, claims: list[Claim], planned: list[int],
 def check_options(round_seeds: int, max_seeds: int, spending: str) -> list[int]:
     if spending not in SPENDING:
         raise RunError(f"--spending {spending!r}: allowed: {', '.join(SPENDING)}")
+    if max_seeds > MAX_SEEDS:  # before the looks are listed: their number grows with the cap
+        raise RunError(f"--max-seeds {max_seeds}: at most {MAX_SEEDS:,} ({LIMITS['seeds']})")
     try:
         return looks(round_seeds, max_seeds)
     except ValueError:

@@ -89,12 +89,26 @@ class Manifest:
         self.data.setdefault("retries", []).append(entry)
         self.save()
 
+    def interrupted(self) -> None:
+        """Stopped by the user (Ctrl-C): neither finished nor failed. The unfinished trials are not
+        listed as failed; ``--resume`` runs them, and the time so far is added to the next attempt's."""
+        done = runs.finished_trials(self.run_dir)
+        self.data.update({
+            "status": "interrupted",
+            "interrupted": _now(),
+            "unfinished_trials": sorted(t for t in self.data.get("trials", {}) if t not in done),
+            "wall_time_s": round(time.time() - self._started, 1) + (self.data.get("wall_time_s") or 0.0),
+        })
+        self.data.pop("failed_trials", None)
+        self.save()
+
     def finish(self, frame_rows: int) -> list[str]:
         """Status, failed trials, the time this attempt took (added to earlier attempts'), the
         demonstrations' hashes and each trial's worker; returns the failed trial ids."""
         done = runs.finished_trials(self.run_dir)
         failed = sorted(t for t in self.data["trials"] if t not in done)
         artifacts = self.run_dir / "artifacts"
+        self.data.pop("unfinished_trials", None)  # an interrupted attempt's, now run
         self.data.update({
             "status": "finished" if not failed else "finished with failures",
             "failed_trials": failed,

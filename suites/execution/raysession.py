@@ -37,6 +37,8 @@ QUIET_TUNE = {
     "TUNE_DISABLE_AUTO_CALLBACK_LOGGERS": "1",  # no tensorboard/csv files per trial
     "RAY_AIR_NEW_OUTPUT": "0",
     "TUNE_PRINT_ALL_TRIAL_ERRORS": "0",  # the runner prints one line per failure; tracebacks go to trials/
+    "TUNE_DISABLE_SIGINT_HANDLER": "1",  # Ctrl-C reaches the runner as KeyboardInterrupt: an interruption,
+    # where Tune's own handler would end the trials in flight as if they had failed
 }
 
 

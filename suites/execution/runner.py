@@ -4,7 +4,8 @@ The driver plans the per-seed trials (:func:`plan`), groups the unfinished ones 
 seeds (:func:`blocks`: the seeds of one setting and method train together in one seed-batched
 learner), builds the shared artifacts once, then lets Ray Tune schedule one block per CPU (one torch
 thread each) on a local Ray it starts, or on an existing cluster (``address``)
-(:func:`run_under_tune`). Each block writes every seed's records; the driver gathers them, keeps
+(:func:`run_under_tune`). Each block sends every seed's records back through Ray
+(:mod:`suites.execution.channel`) and the driver alone writes the run folder; it gathers them, keeps
 the manifest (:mod:`suites.execution.manifest`) and prints one progress line per finished or
 retried block instead of Ray's logs, with an ETA from the blocks' estimated costs
 (:mod:`suites.execution.cost`).
@@ -21,13 +22,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from suites.definition import plugins
-from suites.definition.registry import (Method, Setting, Suite, definitions_digest, extended, load_hyperparams,
-                                        load_methods, load_tasks)
-from suites.execution import raysession
+from suites.definition.registry import (MAX_EPISODES, MAX_SEEDS, MAX_TRIALS, Method, Setting, Suite,
+                                        definitions_digest, extended, load_hyperparams, load_methods, load_tasks)
+from suites.execution import channel, raysession
 from suites.execution.artifacts import DEMO_SEED, build_demos, build_knowledge, demo_seed
 from suites.execution.cost import estimate_seconds
 from suites.execution.manifest import Manifest
-from suites.execution.trial import block_id, make_spec, run_trial
+from suites.execution.trial import block_id, make_spec, pretrained_name, run_trial
 from suites.store import runs
 from suites.store.runs import trial_id
 
@@ -37,8 +38,21 @@ MAX_BLOCK = 10  # seeds per block by default: throughput per core grows little b
 SMOKE_DQFD_PRETRAIN = 200  # pre-training updates of DQfD in a smoke run (the real default: 2000)
 
 
+LIMITS = {"seeds": "a seed's environment seeds stay apart from every other seed's below it",
+          "episodes": "per trial; a seed's records are held in memory until it finishes",
+          "trials": "the manifest keeps one entry per trial"}  # why each bound (suites.definition.registry)
+
+
 class RunError(Exception):
     """A run that cannot start (bad arguments, unusable output folder, unreachable cluster)."""
+
+
+class RunInterrupted(Exception):
+    """The run was stopped (Ctrl-C) with ``finished`` of its ``total`` trials finished; ``--resume`` goes on."""
+
+    def __init__(self, run_dir: Path, finished: int, total: int):
+        super().__init__(f"interrupted: {finished} of {total} trials finished")
+        self.run_dir, self.finished, self.total = run_dir, finished, total
 
 
 @dataclass(frozen=True)
@@ -73,17 +87,23 @@ class Plan:
         return key
 
     def describe(self, cpus: int | None = None, seeds_per_trial: int | None = None) -> str:
-        """The blocks of seeds, an upper bound on env steps and the expected time (measured rates)."""
+        """The blocks of seeds, an upper bound on env steps, and the run as a schedule on ``cpus``
+        CPUs (:mod:`suites.execution.schedule`): its expected wall time, lower bound and critical path."""
         with extended(self.suite.definitions):
             return self._describe(cpus, seeds_per_trial)
 
     def _describe(self, cpus: int | None, seeds_per_trial: int | None) -> str:
+        from suites.execution import rates, schedule
+
+        if not self.trials:
+            return f"suite {self.suite.name}: no trials to run (no setting names a method), nothing to schedule"
         tasks = load_tasks()
         cpus = cpus or os.cpu_count() or 1
+        source = rates.current()
         groups = blocks(self.trials, cpus, seeds_per_trial)
         lines = [f"suite {self.suite.name}: {len(self.trials)} trials (setting x method x seed) in {len(groups)} "
                  f"blocks of seeds, seeds {list(self.seeds)}" + (" (smoke)" if self.smoke else "")]
-        max_steps, seconds = 0, 0.0
+        max_steps, costs, names = 0, [], []
         for group in groups:
             t = group[0]
             limit = tasks[t.setting.task].max_episode_steps
@@ -91,54 +111,77 @@ class Plan:
             episodes += t.method.pretrain_episodes + len(t.setting.noise) * t.setting.noise_rollouts
             steps = episodes * limit * len(group)
             max_steps += steps
-            cost = estimate_seconds(group)
-            seconds += cost
-            name = block_id(t.setting.name, t.method.name, [g.seed for g in group])
+            costs.append(estimate_seconds(group, source, tasks))
+            names.append(block_id(t.setting.name, t.method.name, [g.seed for g in group]))
             learner = "plug-in" if t.method.is_plugin else t.method.learner
-            lines.append(f"  {name:<52} {learner:<12} {episodes:>6} episodes x {len(group):>2}  "
-                         f"<= {steps:>11,} steps, ~{_clock(cost)}")
-        lines.append(f"at most {max_steps:,} env steps; expected about {seconds / 60:.0f} CPU-minutes, "
-                     f"{seconds / 60 / cpus:.0f} minutes on {cpus} CPUs (measured rates and episode lengths, "
-                     f"suites/config/costs.toml)")
+            lines.append(f"  {names[-1]:<52} {learner:<12} {episodes:>6} episodes x {len(group):>2}  "
+                         f"<= {steps:>11,} steps, ~{_clock(costs[-1])}")
+        ranked = schedule.order(costs)  # the runner's submission order (trial_specs)
+        plan_of = schedule.simulate([costs[i] for i in ranked], cpus)
+        lines.append(f"at most {max_steps:,} env steps; expected about {plan_of.work / 60:.0f} CPU-minutes of blocks")
+        lines += schedule.summary(plan_of, [names[i] for i in ranked], source.start_up, _clock)
+        lines.append(f"rates: {source.source}")
         return "\n".join(lines)
 
 
-def block_size(n_pairs: int, n_seeds: int, cpus: int) -> int:
-    """Seeds per block: as many as useful (up to MAX_BLOCK), but at least two blocks per CPU when the
-    plan is small, so no CPU idles while one long block runs."""
-    size = min(n_seeds, MAX_BLOCK)
-    while size > 1 and n_pairs * math.ceil(n_seeds / size) < 2 * cpus:
-        size = math.ceil(size / 2)
-    return max(size, 1)
+def block_counts(groups: dict, cpus: int, seeds_per_trial: int | None = None) -> dict:
+    """Blocks per (setting, method) pair. ``seeds_per_trial`` fixes the size; else the simulated
+    schedule on ``cpus`` CPUs decides (:func:`suites.execution.schedule.split`): a costly pair is cut
+    into smaller blocks where that ends the run sooner, at most MAX_BLOCK seeds a block (throughput
+    per core grows little beyond). A plug-in trains one seed; so does DQfD where each seed has its
+    own demonstrations (its replay holds one set, ``Method.batches_own_demos``)."""
+    from suites.execution import schedule
+
+    def alone(group):
+        return not group[0].method.batches_seeds or (own_artifacts(group[0]) and not group[0].method.batches_own_demos)
+
+    if seeds_per_trial:
+        return {key: len(g) if alone(g) else math.ceil(len(g) / seeds_per_trial) for key, g in groups.items()}
+    sizes: dict = {}
+    tasks = load_tasks()
+
+    def cost(key, size):
+        if (key, size) not in sizes:
+            sizes[key, size] = estimate_seconds(groups[key][:size], tasks=tasks)
+        return sizes[key, size]
+
+    pairs = [schedule.Pair(key, len(g), len(g) if alone(g) else math.ceil(len(g) / MAX_BLOCK), len(g))
+             for key, g in groups.items()]
+    return schedule.split(pairs, cpus, cost)
 
 
 def blocks(trials, cpus: int, seeds_per_trial: int | None = None) -> list[list[PlannedTrial]]:
-    """Group per-seed trials by (setting, method) into blocks of near-equal size, in plan order."""
+    """Group per-seed trials by (setting, method) into blocks of near-equal size (:func:`block_counts`
+    of them), in plan order."""
+    from suites.execution.schedule import block_sizes
+
     groups: dict[tuple[str, str], list[PlannedTrial]] = {}
     for t in trials:
         groups.setdefault((t.setting.name, t.method.name), []).append(t)
-    n_seeds = max((len(g) for g in groups.values()), default=1)
-    size = seeds_per_trial or block_size(len(groups), n_seeds, cpus)
+    counts = block_counts(groups, cpus, seeds_per_trial)
     out = []
-    for group in groups.values():
-        # a plug-in trains one seed; DQfD's replay holds one demonstration set (Method.batches_own_demos)
-        if not group[0].method.batches_seeds or (own_artifacts(group[0]) and not group[0].method.batches_own_demos):
-            out += [[t] for t in group]
-            continue
-        n_blocks = math.ceil(len(group) / size)
-        bounds = [round(k * len(group) / n_blocks) for k in range(n_blocks + 1)]
-        out += [group[a:b] for a, b in zip(bounds, bounds[1:])]
+    for key, group in groups.items():
+        start = 0
+        for size in block_sizes(len(group), counts[key]):
+            out.append(group[start:start + size])
+            start += size
     return out
 
 
 def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, smoke: bool = False) -> Plan:
     """Resolve the trial grid; learning trials first, so the slow ones start early."""
-    for name, value in (("seeds", seeds), ("episodes", episodes)):
+    for name, value, limit in (("seeds", seeds, MAX_SEEDS), ("episodes", episodes, MAX_EPISODES)):
         if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
             raise RunError(f"--{name} must be a positive integer, got {value!r}")
+        if value is not None and value > limit:
+            raise RunError(f"--{name} {value}: at most {limit:,} ({LIMITS[name]})")
     with extended(suite.definitions):
         methods = load_methods()
     n_seeds = seeds or (suite.smoke_seeds if smoke else suite.seeds)
+    n_trials = n_seeds * sum(len(setting.methods) for setting in suite.settings)
+    if n_trials > MAX_TRIALS:  # before building it: the plan is linear in its trials
+        raise RunError(f"suite {suite.name}: {n_trials:,} trials (settings x methods x {n_seeds} seeds), at most "
+                       f"{MAX_TRIALS:,} ({LIMITS['trials']}); run fewer seeds or split the suite")
     trials = []
     for setting in suite.settings:
         budget = episodes or (min(suite.smoke_episodes, setting.episodes) if smoke else setting.episodes)
@@ -322,10 +365,16 @@ def _clock(seconds: float) -> str:
     return f"{seconds // 60}:{seconds % 60:02d}"
 
 
-def _trainable(config: dict) -> None:
+def _trainable(config: dict, shipment: dict) -> None:
+    """One block in a Tune worker: the artifacts from the object store, its outputs back on the
+    driver's queue (:mod:`suites.execution.channel`); the cache folder is its own only on the
+    driver's node."""
+    import ray
     from ray import tune
 
-    tune.report(run_trial(config["spec"]))
+    same_node = ray.get_runtime_context().get_node_id() == shipment["node"]
+    tune.report(run_trial(config["spec"], channel.QueueOutbox(shipment["queue"]), shipment["artifacts"],
+                          shared_cache=same_node))
 
 
 def cluster_runtime_env(methods=()) -> dict:
@@ -369,19 +418,42 @@ def trial_specs(the_plan: Plan, todo: list[list[PlannedTrial]], run_dir: Path, c
     return sorted(specs, key=lambda spec: -spec["estimate_s"])
 
 
-def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, log=print,
-                   on_retry=lambda entry: None) -> None:
-    """Schedule the specs on the Ray of this process, one CPU each; ``on_retry`` gets each retry
-    (trial, retry number, cause) as it happens."""
-    import ray
-    from ray import tune
+def pretrained_names(specs: list[dict]) -> list[str]:
+    """The cache's pre-trainings the blocks load (PPO-finetune's), by their names in the cache folder."""
+    tasks = load_tasks()
+    return [pretrained_name(spec, tasks[spec["setting"]["task"]], seed) for spec in specs
+            if spec["method"]["learner"] == "ppo_finetune" for seed in spec["seeds"]]
 
+
+def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, log=print,
+                   on_retry=lambda entry: None, cache: Path | None = None) -> None:
+    """Schedule the specs on the Ray of this process, one CPU each; ``on_retry`` gets each retry
+    (trial, retry number, cause) as it happens. The workers get the artifacts through the object
+    store and send their records back (:mod:`suites.execution.channel`); this process writes them
+    into ``run_dir`` as they come, and pre-trainings into ``cache``."""
+    import ray
+
+    cache = Path(cache or run_dir / "artifacts")
     cpus = int(ray.cluster_resources().get("CPU", 0))
     progress = _Progress(todo, log, retries, on_retry, slots=cpus)
     seeds = sum(len(spec["seeds"]) for spec in todo)
     log(f"running {len(todo)} blocks ({seeds} trials) on {cpus} CPUs -> {run_dir}")
+    inbox = channel.Inbox(run_dir, cache)
+    fitted = False
+    try:
+        _fit(todo, run_dir, retries, attempt, progress, inbox, cache)
+        fitted = True
+    finally:  # what finished blocks sent is all queued by now (their puts returned first): write it
+        inbox.close(raise_error=fitted)
+
+
+def _fit(todo: list[dict], run_dir: Path, retries: int, attempt: int, progress: _Progress, inbox, cache: Path) -> None:
+    from ray import tune
+
+    shipment = {"artifacts": channel.shipment(run_dir, cache, todo, pretrained_names(todo)),
+                "queue": inbox.queue, "node": inbox.node}
     tuner = tune.Tuner(
-        tune.with_resources(_trainable, {"cpu": 1}),
+        tune.with_resources(tune.with_parameters(_trainable, shipment=shipment), {"cpu": 1}),
         param_space={"spec": tune.grid_search(todo)},
         tune_config=tune.TuneConfig(reuse_actors=True,
                                     trial_name_creator=lambda t: t.config["spec"]["trial_id"],
@@ -406,7 +478,8 @@ def execute(the_plan: Plan, run_dir: Path, num_cpus: int | None = None, address:
     records do not depend on its block). A failing block is retried ``retries`` times before its
     unfinished seeds count as failed; the other blocks go on either way. ``calibrate``: time the
     calibration workload beside each block (the gate's speed check). A suite file's own tasks and
-    methods (``Suite.definitions``) are in effect throughout, and sent to every trial.
+    methods (``Suite.definitions``) are in effect throughout, and sent to every trial. Ctrl-C
+    (``KeyboardInterrupt``) marks the manifest ``interrupted`` and raises :class:`RunInterrupted`.
     """
     with extended(the_plan.suite.definitions):
         return _execute(the_plan, run_dir, num_cpus, address, log, retries, resume, cache_dir, calibrate,
@@ -444,8 +517,18 @@ def _execute(the_plan: Plan, run_dir: Path, num_cpus: int | None, address: str |
             manifest.resumed(done_before, [t.id for group in todo for t in group])
             log(f"resuming: {len(done_before)} finished trials kept, {sum(map(len, todo))} to run")
         if specs:
-            run_under_tune(specs, run_dir, retries, manifest.resumes, log, on_retry=manifest.retried)
+            run_under_tune(specs, run_dir, retries, manifest.resumes, log, on_retry=manifest.retried, cache=cache)
+    except KeyboardInterrupt:  # Ctrl-C: not a failure; the seeds with records are kept for --resume
+        if manifest is None:
+            raise
+        interrupted = True
+    else:
+        interrupted = False
     finally:
         ray.shutdown()
+    if interrupted:
+        finished = len(runs.finished_trials(run_dir) & {t.id for t in the_plan.trials})
+        manifest.interrupted()
+        raise RunInterrupted(run_dir, finished, len(the_plan.trials))
     frame = runs.combine(run_dir)
     return run_dir, manifest.finish(len(frame))

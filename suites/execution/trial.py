@@ -2,9 +2,10 @@
 
 A block's seeds train together in one learner (seed-batched: one environment and one network per
 seed, stepped and evaluated together), and each seed's records do not depend on which seeds share
-its block. Each seed's records are written atomically, as soon as that seed has finished (Ray
-Tune's result files reach the storage folder late, so a crashed driver could lose them); the runner
-only schedules blocks and gathers these files, so a resumed run reruns only the seeds without one.
+its block. Each seed's records, policy and worker info go to the driver as soon as that seed has
+finished (:mod:`suites.execution.channel`: a message the driver writes atomically at once; Ray
+Tune's results would come late, so a crashed driver could lose them); the worker writes nothing
+into the run folder, so a resumed run reruns only the seeds whose records the driver has.
 
 Per setting: the agent learns in ``physics`` (with the sparse-reward wrapper when ``sparse_T`` is
 set); demonstrations and PPO-finetune's pre-training come from ``source_physics``. Every learning
@@ -20,6 +21,7 @@ import fcntl
 import math
 import os
 import platform
+import tempfile
 import time
 import traceback
 from contextlib import ExitStack, contextmanager
@@ -39,6 +41,7 @@ from suites.definition.plugins import is_plugin
 from suites.definition.registry import Method, Setting, config_class, load_tasks, noise_setting_name
 from suites.envs.vector import make_vector_env
 from suites.envs.wrappers import sparsify
+from suites.execution import channel
 from suites.execution.artifacts import NoisyExpert, key_of
 from suites.execution.evaluation import greedy_episodes, make_vector_cartpole, noisy_returns
 from suites.experts import load_expert
@@ -156,22 +159,27 @@ def _code_hash() -> str:
     return digest.hexdigest()[:12]
 
 
-def pretrained_states(spec: dict, task) -> list[dict]:
+def pretrained_name(spec: dict, task, seed: int) -> str:
+    """Where seed ``seed``'s pre-training sits in the cache folder, ``pretrained/ppo-<key>.npz``: the
+    key hashes its inputs and the code."""
+    method, setting = spec["method"], spec["setting"]
+    inputs = (task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"], seed, _code_hash())
+    if setting.get("obs_norm", "none") != "none":  # absent when raw, so earlier caches stay valid
+        inputs += (setting["obs_norm"],)
+    return f"pretrained/ppo-{key_of('pretrain', *inputs)}.npz"
+
+
+def pretrained_states(spec: dict, task, made=lambda name, data: None) -> list[dict]:
     """PPO trained in the source MDP, once per (inputs, seed, code), in the cache shared across runs;
-    one state per seed of the block, the missing ones trained together.
+    one state per seed of the block, the missing ones trained together (each given to ``made``, with
+    its name in the cache, for a driver whose cache folder this worker cannot reach).
 
     Settings that share a source MDP (pole length and cart mass both start from the default
     CartPole) and later runs or resumed runs load them instead of training again. Each seed's file
     is locked while it is made (in seed order, so two blocks never wait on each other in a cycle).
     """
     method, setting, seeds = spec["method"], spec["setting"], spec["seeds"]
-    paths = {}
-    for seed in seeds:
-        inputs = (task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"], seed, _code_hash())
-        if setting.get("obs_norm", "none") != "none":  # absent when raw, so earlier caches stay valid
-            inputs += (setting["obs_norm"],)
-        key = key_of("pretrain", *inputs)
-        paths[seed] = Path(spec["cache_dir"]) / "pretrained" / f"ppo-{key}.npz"
+    paths = {seed: Path(spec["cache_dir"]) / pretrained_name(spec, task, seed) for seed in seeds}
     with ExitStack() as stack:
         for seed in seeds:
             stack.enter_context(_locked(paths[seed].with_suffix(".lock")))
@@ -186,6 +194,7 @@ def pretrained_states(spec: dict, task) -> list[dict]:
                 tmp = paths[seed].with_suffix(f".tmp{os.getpid()}.npz")
                 np.savez(tmp, **state)
                 os.replace(tmp, paths[seed])
+                made(pretrained_name(spec, task, seed), paths[seed].read_bytes())
         states = []
         for seed in seeds:
             with np.load(paths[seed]) as data:
@@ -215,7 +224,7 @@ def block_knowledge(spec: dict):
     return modules[0] if len(modules) == 1 else SeedKnowledge(modules)
 
 
-def learner_records(spec: dict, task, knowledge):
+def learner_records(spec: dict, task, knowledge, made=lambda name, data: None):
     """(phase, episodes per seed, iterator of (seed index, EpisodeRecord), policy_of(i) or None).
 
     ``policy_of(i)`` gives seed i's trained or fixed policy (``act_batch``; a learner's also
@@ -233,7 +242,7 @@ def learner_records(spec: dict, task, knowledge):
                     make_guide(spec["method"]["guide"], knowledge, spec["method"]["threshold"]),
                     obs_scale=scale)
         if learner == "ppo_finetune":
-            agent.load_state_dict(pretrained_states(spec, task))
+            agent.load_state_dict(pretrained_states(spec, task, made))
         return "train", spec["episodes"], agent.learn(env, spec["episodes"]), agent.policy
     if learner == "dqfd":
         from baselines.dqfd import DQfD
@@ -324,11 +333,34 @@ def _seed_frame(spec: dict, seed: int, rows: list[dict], env: str) -> pd.DataFra
     return frame
 
 
-def run_trial(spec: dict) -> dict:
-    """Run one block and write ``trials/<seed's id>.parquet`` (+ ``.json``: the worker it ran on) for
-    each seed as it finishes; on failure write ``trials/<id>.error`` for every unfinished seed and raise."""
+def run_trial(spec: dict, outbox=None, shipped: dict[str, bytes] | None = None, shared_cache: bool = True) -> dict:
+    """Run one block and send, for each seed as it finishes, its records, policy and worker info to
+    ``outbox`` (:mod:`suites.execution.channel`; default: straight into ``spec["run_dir"]``, which then
+    holds ``trials/<seed's id>.parquet`` + ``.json`` and ``policies/<id>.npz``); on failure send the
+    traceback for every unfinished seed and raise. ``shipped``: the artifacts as bytes (from the object
+    store), read from copies in a scratch folder instead of the spec's paths; ``shared_cache``: the
+    spec's cache folder is this worker's to use (it runs on the driver's node)."""
     set_torch_threads()
-    run_dir = Path(spec["run_dir"])
+    outbox = outbox or channel.RunFolder(spec["run_dir"], spec["cache_dir"])
+    with tempfile.TemporaryDirectory(prefix="suites-trial-") as scratch:
+        scratch = Path(scratch)
+        if shipped is not None:
+            spec = channel.localized(spec, shipped, scratch, shared_cache)
+        return _run_block(spec, outbox, scratch)
+
+
+def _policy_bytes(scratch: Path, trial: str, spec: dict, seed: int, policy, after_episode: int,
+                  env_steps: int) -> bytes | None:
+    """The seed's policy file as bytes, made in the scratch folder (None: a policy without a format)."""
+    path = policies.save_policy(scratch, trial, spec, seed, policy, checkpoint_seeds(seed), after_episode, env_steps)
+    if path is None or not Path(path).exists():
+        return None
+    data = Path(path).read_bytes()
+    Path(path).unlink()
+    return data
+
+
+def _run_block(spec: dict, outbox, scratch: Path) -> dict:
     seeds = spec["seeds"]
     ids = [spec["members"][str(seed)] for seed in seeds]
     info = worker_info()
@@ -339,10 +371,18 @@ def run_trial(spec: dict) -> dict:
         info["calibration_before"] = calibrate()
     start = time.perf_counter()
     written: dict[int, pd.DataFrame] = {}
+    saved: dict[int, bytes | None] = {}
+    sent: set[str] = set()
+
+    def send_seed(i: int) -> None:
+        outbox.send(channel.seed_message(ids[i], runs.records_bytes(written[i]), info, saved[i]))
+        sent.add(ids[i])
+
     try:
         task = load_tasks(definitions=spec.get("definitions"))[spec["setting"]["task"]]  # a suite file's own tasks too
         knowledge = block_knowledge(spec)
-        phase, episodes, records, policy_of = learner_records(spec, task, knowledge)
+        made = lambda name, data: outbox.send(channel.cache_message(name, data))  # noqa: E731
+        phase, episodes, records, policy_of = learner_records(spec, task, knowledge, made)
         learns = phase == "train"
         evaluated = set(protocol.checkpoints(episodes)) if learns else set()
         checkpoint_env = training_env(spec, task, EVAL_EPISODES) if learns else None
@@ -357,24 +397,23 @@ def run_trial(spec: dict) -> dict:
             if rec.episode == episodes:  # this seed is done: its policy is final, its records complete
                 if spec["setting"]["noise"]:
                     rows[i] += noise_rows(spec, seeds[i], task, policy_of(i), episodes if learns else 0, start)
-                if policy_of is not None:  # before its records, which mark the seed finished (resume)
-                    policies.save_policy(run_dir, ids[i], spec, seeds[i], policy_of(i), checkpoint_seeds(seeds[i]),
-                                         episodes if learns else 0, rec.env_steps if learns else 0)
+                saved[i] = None if policy_of is None else _policy_bytes(
+                    scratch, ids[i], spec, seeds[i], policy_of(i), episodes if learns else 0,
+                    rec.env_steps if learns else 0)
                 written[i] = _seed_frame(spec, seeds[i], rows[i], task.env)
-                if not spec.get("calibrate"):  # a timed block writes at the end, after its second calibration
-                    runs.write_trial(run_dir, ids[i], written[i], info)
+                if not spec.get("calibrate"):  # a timed block sends at the end, after its second calibration
+                    send_seed(i)
         if len(written) != len(seeds):
             raise RuntimeError(f"the learner stopped with seeds {[s for i, s in enumerate(seeds) if i not in written]} unfinished")
         if spec.get("calibrate"):
             info["calibration_after"] = calibrate()
-            for i, frame in written.items():
-                runs.write_trial(run_dir, ids[i], frame, info)
+            for i in written:
+                send_seed(i)
     except Exception:
         text = traceback.format_exc()
-        done = runs.finished_trials(run_dir)
         for tid in ids:
-            if tid not in done:
-                runs.write_trial_error(run_dir, tid, text)
+            if tid not in sent:
+                outbox.send(channel.error_message(tid, text))
         raise
     # the progress line's numbers: training rows (a fixed policy: its evaluations), no checkpoint or noise rows
     own = pd.concat([f[(f["setting"] == spec["setting"]["name"]) & (f["after_episode"] == 0)]

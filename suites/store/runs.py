@@ -88,10 +88,19 @@ def check_writable(folder: Path, what: str) -> None:
                 pass
 
 
+def _umask() -> int:
+    mask = os.umask(0)  # the only portable read of the umask is to set it; put it straight back
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``path`` whole or not at all (a temporary file, then a rename), with the mode a plain
+    ``open()`` would give it: mkstemp creates 0600, which would hide a shared results folder from the lab."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -109,6 +118,22 @@ def write_trial(run_dir: Path, trial_id: str, frame: pd.DataFrame, info: dict | 
     if info is not None:
         atomic_write_bytes(path.with_suffix(".json"), json.dumps(info, indent=1, sort_keys=True).encode())
     atomic_write_bytes(path, frame[COLUMNS].to_parquet(index=False))
+    (run_dir / "trials" / f"{trial_id}.error").unlink(missing_ok=True)  # an earlier attempt's failure
+    return path
+
+
+def records_bytes(frame: pd.DataFrame) -> bytes:
+    """A trial's records as the bytes of its ``trials/<id>.parquet`` (what a worker sends the driver)."""
+    return frame[COLUMNS].to_parquet(index=False)
+
+
+def write_trial_records(run_dir: Path, trial_id: str, records: bytes, info: dict | None = None) -> Path:
+    """:func:`write_trial` of records already made bytes (:func:`records_bytes`): ``info`` first, the
+    parquet file, which marks the trial finished, last."""
+    path = run_dir / "trials" / f"{trial_id}.parquet"
+    if info is not None:
+        atomic_write_bytes(path.with_suffix(".json"), json.dumps(info, indent=1, sort_keys=True).encode())
+    atomic_write_bytes(path, records)
     (run_dir / "trials" / f"{trial_id}.error").unlink(missing_ok=True)  # an earlier attempt's failure
     return path
 
@@ -198,6 +223,9 @@ def read_records(run_dir: Path) -> pd.DataFrame:
         frame = pd.read_parquet(path)
     except Exception as exc:  # pyarrow raises several types for damaged files
         raise RunDirError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from None
+    for column in WALL_TIME_COLUMNS:  # a published run's records leave the clock out (suites.publish)
+        if column not in frame:
+            frame[column] = float("nan")
     return with_setting_columns(with_after_episode(frame), _manifest_if_any(run_dir))
 
 
