@@ -1,6 +1,7 @@
-"""Command line: ``python -m suites list | run | report | expert``.
+"""Command line: ``python -m suites list | run | report | publish | docs | ...`` (docs/cli.md).
 
-Exit status: 0 success, 1 some trials failed, 2 bad input (one line on stderr, nothing written).
+Exit status: 0 success, 1 some trials failed, 2 bad input (one line on stderr, nothing written),
+130 interrupted (Ctrl-C; the run resumes with --resume).
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ from suites.store.knowledge import ArtifactError
 from suites.store.runs import RunDirError, check_writable
 
 from suites.analysis.claims.suite_data import PerSeedError
+from suites.pages import PageError
 
 USER_ERRORS = (DefinitionError, DemoFileError, RunDirError, ArtifactError, RaySessionError,
-               PerSeedError)  # claims' errors too
+               PerSeedError, PageError)  # claims' errors too
 
 
 def _positive_int(text: str) -> int:
@@ -120,8 +122,52 @@ def build_parser() -> argparse.ArgumentParser:
     expert.add_argument("--name", default="ppo",
                         help="expert name, file <task>-<name>.npz (default ppo; a target below 500 needs "
                              "another, e.g. ppo100)")
+    calibrate = sub.add_parser("calibrate", help="time each learner on this machine (under a minute) for the "
+                               "dry-run's estimate and the block sizes; or, --check, a finished run against it")
+    calibrate.add_argument("--cache-dir", type=Path, help="where the rates are kept (default results/cache)")
+    calibrate.add_argument("--jobs", type=_positive_int, help="timings run at once, one per CPU, as a run loads "
+                           "the machine (default: the CPUs this process may use)")
+    calibrate.add_argument("--check", type=Path, metavar="RUN_DIR", help="time nothing: print a finished run's "
+                           "measured block and wall times against the estimate of its plan on its CPUs")
     add_policy_commands(sub)
+    add_publishing_commands(sub)
     return parser
+
+
+def add_publishing_commands(sub) -> None:
+    publish = sub.add_parser("publish", help="copy a finished run into results/published/<suite>-<seeds>/ (records "
+                             "without wall_time, manifest without this machine's paths, timings, report), then "
+                             "regenerate docs/results.md and the README's results block")
+    publish.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    publish.add_argument("--to", type=Path, metavar="DIR", help="publish here instead (default "
+                         "results/published/<suite>-<seeds>)")
+    publish.add_argument("--force", action="store_true", help="replace a run published there before")
+    publish.add_argument("--no-pages", action="store_true", help="leave docs/ and the README alone")
+    docs = sub.add_parser("docs", help="regenerate the generated pages (docs/cli.md, docs/results.md, the claim "
+                          "catalogue in docs/claims.md, the README's results block)")
+    docs.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated page is out of date")
+
+
+def cmd_publish(args) -> int:
+    from suites.publish import publish
+
+    _run_folders([args.run_dir])
+    publish(args.run_dir, to=args.to, force=args.force, pages=not args.no_pages,
+            log=lambda line: print(line, flush=True))
+    return 0
+
+
+def cmd_docs(args) -> int:
+    from suites.pages import stale_pages, write_pages
+
+    if args.check:
+        stale = stale_pages()
+        for page in stale:
+            print(f"out of date: {page} (python -m suites docs writes it)", file=sys.stderr)
+        return 1 if stale else 0
+    for page in write_pages():
+        print(f"wrote {page}")
+    return 0
 
 
 def _physics_item(text: str) -> tuple[str, float]:
@@ -239,6 +285,18 @@ def cmd_run(args) -> int:
 
 
 def _run(args, suite) -> int:
+    from suites.execution.runner import RunInterrupted
+
+    try:
+        return _run_suite(args, suite)
+    except RunInterrupted as stop:  # Ctrl-C: one line saying how to go on, exit 130 as a shell's Ctrl-C
+        where = f" --address {args.address}" if args.address else ""
+        print(f"{stop}; resume with python -m suites run {args.suite} --resume {stop.run_dir}{where}",
+              file=sys.stderr, flush=True)
+        return 130
+
+
+def _run_suite(args, suite) -> int:
     from suites.execution.runner import RunError, execute, new_run_dir, plan
 
     seeds, episodes, smoke = args.seeds, args.episodes, args.smoke
@@ -349,6 +407,28 @@ def _expert_target(text: str) -> float:
         raise argparse.ArgumentTypeError(str(exc) if "must lie" in str(exc) else f"not a number: {text!r}") from None
 
 
+def cmd_calibrate(args) -> int:
+    from suites.execution import rates
+    from suites.execution.timing import calibrate
+
+    cache = args.cache_dir or rates.default_cache()
+    if args.check is not None:
+        from suites.execution.accuracy import estimate_vs_measured
+
+        _run_folders([args.check])
+        print(estimate_vs_measured(args.check, rates.load(cache)))
+        return 0
+    check_writable(cache, "cache folder (--cache-dir)")
+    result = calibrate(args.jobs, log=lambda line: print(line, flush=True))
+    path = rates.write_cache(cache, result)
+    for name, row in result["rates"].items():
+        print(f"  {name:<12} " + ", ".join(f"S = {s}: {r:,.0f}" for s, r in row.items()) + " env steps/s")
+    print(f"  bc fit       {result['fit']['bc'] * 1000:.2f} ms per demonstration pair and seed")
+    print(f"{result['seconds']:.0f} s on {result['jobs']} CPU(s) ({result['cpu_model']}) -> {path}")
+    print(f"the estimate now uses: {rates.load(cache).source}")
+    return 0
+
+
 def cmd_expert(args) -> int:
     from suites.experts import HERE
     from suites.experts.train import ExpertTrainingError, check_name, train_cartpole_expert
@@ -396,8 +476,12 @@ def main(argv: list[str] | None = None) -> int:
                              log=lambda line: print(line, flush=True))
         if args.command == "validate-stats":
             return cmd_validate(args)
+        if args.command in ("publish", "docs"):
+            return cmd_publish(args) if args.command == "publish" else cmd_docs(args)
         if args.command in ("watch", "evaluate"):
             return cmd_watch(args) if args.command == "watch" else cmd_evaluate(args)
+        if args.command == "calibrate":
+            return cmd_calibrate(args)
         return cmd_expert(args)
     except (*USER_ERRORS, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)

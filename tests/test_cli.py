@@ -29,7 +29,8 @@ def test_dry_run_prints_the_grid_and_writes_nothing(tmp_path):
     out = cli("run", "normal", "--dry-run", "--seeds", "2", "--num-cpus", "2", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert "cartpole__rlbnk_switch__seeds0-1" in out.stdout and "env steps" in out.stdout
-    assert "48 trials (setting x method x seed) in 24 blocks" in out.stdout and "minutes on 2 CPUs" in out.stdout
+    assert "48 trials (setting x method x seed) in 24 blocks" in out.stdout and "schedule on 2 CPUs" in out.stdout
+    assert "lower bound" in out.stdout and "critical path" in out.stdout
     one = cli("run", "normal", "--dry-run", "--seeds", "2", "--seeds-per-trial", "1", cwd=tmp_path)
     assert "in 48 blocks" in one.stdout and "cartpole__rlbnk_switch__seeds1 " in one.stdout
     assert list(tmp_path.iterdir()) == []
@@ -124,8 +125,16 @@ def test_output_folder_holding_another_run_is_refused(tmp_path):
 @pytest.mark.slow
 def test_smoke_run_end_to_end(tmp_path):
     run_dir = tmp_path / "run"
-    out = cli("run", "normal", "--smoke", "--num-cpus", "2", "--out", str(run_dir))
+    mask = os.umask(0o022)  # the run inherits it, as from a user's shell
+    try:
+        out = cli("run", "normal", "--smoke", "--num-cpus", "2", "--out", str(run_dir))
+    finally:
+        os.umask(mask)
     assert out.returncode == 0, out.stdout + out.stderr
+    written = [run_dir / "records.parquet", run_dir / "manifest.json",
+               *(p for d in ("trials", "policies", "artifacts", "report") for p in (run_dir / d).iterdir())]
+    assert {p.relative_to(run_dir).as_posix(): oct(p.stat().st_mode & 0o777) for p in written
+            if p.stat().st_mode & 0o777 != 0o644} == {}  # what a plain open() gives under umask 022
     assert "[  1/" in out.stdout and "ETA" in out.stdout  # progress lines, not Ray's logs
     records = pd.read_parquet(run_dir / "records.parquet")
     assert set(records["method"]) == {"ppo", "rlbnk_switch", "rlbnk_concat", "dqfd", "bc", "expert", "knowledge",
@@ -150,6 +159,23 @@ def test_smoke_run_end_to_end(tmp_path):
     assert board.returncode == 0, board.stderr
     assert "| 1 |" in (tmp_path / "board" / "leaderboard.md").read_text()
     assert (tmp_path / "board" / "leaderboard.csv").exists() and (tmp_path / "board" / "leaderboard.html").exists()
+    # published, then re-made from the published folder alone: the same claims and headline
+    shown = tmp_path / "published"
+    published = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
+    assert published.returncode == 0, published.stderr
+    assert f"published run -> {shown}" in published.stdout
+    assert "wall_time" not in pd.read_parquet(shown / "records.parquet").columns
+    assert str(tmp_path) not in (shown / "manifest.json").read_text()
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for name in ("records.parquet", "manifest.json", "timings.csv"):
+        (copy / name).write_bytes((shown / name).read_bytes())
+    again = cli("report", str(copy))
+    assert again.returncode == 0, again.stderr
+    for name in ("claims.csv", "headline.md"):
+        assert (copy / "report" / name).read_bytes() == (shown / "report" / name).read_bytes(), name
+    refused = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
+    assert refused.returncode == 2 and "already holds a published run (--force replaces it)" in refused.stderr
 
 
 def test_adaptive_seeds_end_to_end(tmp_path):

@@ -196,6 +196,18 @@ HEADLINE_ROWS = (("cartpole", "jump_start", "CartPole jump-start"), ("cartpole",
                  ("cart_mass", "final", "cart 10 kg final"))
 
 
+def run_command(manifest: dict) -> str:
+    """The command that made the run, without its folders (``--out``, ``--resume``: this machine's paths)."""
+    argv, shown = list(manifest.get("command") or [])[1:], []
+    while argv:
+        arg = argv.pop(0)
+        if arg in ("--out", "--resume", "--cache-dir") and argv:
+            argv.pop(0)
+        elif not arg.startswith(("--out=", "--resume=", "--cache-dir=")):
+            shown.append(arg)
+    return " ".join(["python -m suites", *shown])
+
+
 def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, methods: dict) -> str | None:
     """The README's table, with where it came from; None when the run has none of its settings."""
     rows = [r for r in HEADLINE_ROWS if r[0] in set(table.get("setting", ()))]
@@ -216,8 +228,8 @@ def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, m
     env = manifest.get("environment") or {}
     lines = [markdown_table(["setting", *(label(methods, m) for m in cols)], body)]
     lines += ["", f"Mean ± std over seeds {manifest.get('seeds')}; jump-start = first {JUMP_START_EPISODES} episodes, "
-              f"final = last {FINAL_EPISODES}. Run: suite `{manifest['suite']['name']}`, commit "
-              f"`{(manifest.get('git') or {}).get('commit')}`, manifest sha256 `{manifest_hash[:16]}`, lock sha256 "
+              f"final = last {FINAL_EPISODES}. Run: `{run_command(manifest)}`, manifest sha256 "
+              f"`{manifest_hash[:16]}` (its commit and packages), lock sha256 "
               f"`{(env.get('lock_sha256') or '')[:16]}`, {len(env.get('differs') or {})} package(s) off the lock, "
               f"on {(manifest.get('machine') or {}).get('cpu_model')} (torch kernels "
               f"{(manifest.get('compute') or {}).get('torch_cpu_capability')})."]

@@ -3,7 +3,8 @@
 The lock (``requirements.lock`` at the checkout's root, made by pip-compile; see the README) pins
 every package the install pulls in. :func:`package_drift` compares the installed distributions with
 it: a package installed at another version than the locked one, or installed but not in the lock
-at all, is drift. The manifest records the lock's hash and the drift; ``run`` and ``check`` print
+at all, is drift. The lock pins public versions, which PyPI serves: a local build of the same release
+(torch's ``2.13.0+cpu``) matches, and its label is recorded. The manifest records the lock's hash and the drift; ``run`` and ``check`` print
 one warning line when there is any.
 """
 
@@ -57,9 +58,23 @@ def package_drift(lock_path: Path = LOCK_PATH, have: dict[str, str] | None = Non
     pins = read_lock(lock_path)
     differs = {name: {"installed": version, "locked": pins.get(name)}
                for name, version in sorted(have.items())
-               if name not in NOT_LOCKED and pins.get(name) != version}
+               if name not in NOT_LOCKED and not matches(version, pins.get(name))}
     return {"lock": lock_path.name, "lock_sha256": hashlib.sha256(lock_path.read_bytes()).hexdigest(),
-            "differs": differs}
+            "differs": differs, "local_labels": local_labels(have)}
+
+
+def matches(installed_version: str, pin: str | None) -> bool:
+    """PEP 440's ``==`` for a lock pin: a pin without a local label (``torch==2.13.0``) is met by any
+    local build of that release (``2.13.0+cpu``); a pin with one needs that very build."""
+    if pin is None:
+        return False
+    return installed_version == pin or ("+" not in pin and installed_version.split("+", 1)[0] == pin)
+
+
+def local_labels(have: dict[str, str]) -> dict[str, str]:
+    """The local version labels of the installed builds (torch's ``cpu``): the lock pins public
+    versions only, so which build of a release ran is recorded here."""
+    return {name: version.split("+", 1)[1] for name, version in sorted(have.items()) if "+" in version}
 
 
 def drift_warning(drift: dict, shown: int = 4) -> str | None:

@@ -1,0 +1,99 @@
+"""`python -m suites publish RUN_DIR`: a finished run, made checkable by a reader of the repository.
+
+It copies into ``results/published/<suite>-<seeds>/`` what the report is made from, and nothing
+that names this machine:
+- ``records.parquet``: the records, zstd, without ``wall_time`` (the only field two runs of one seed
+  may differ in), so publishing a rerun of the same plan on the same machine type gives the same bytes;
+- ``timings.csv``: what ``wall_time`` said, one row per block (``suites.execution.rates``), which the
+  dry-run's estimates are made from;
+- ``manifest.json``, with this machine's paths cut down to names (a published file names no path here);
+- ``artifacts/knowledge-*.json``: the knowledge modules the report describes;
+- ``report/``: made by ``report`` from the published folder itself, so that anyone can run
+  ``python -m suites report`` on a copy and get ``claims.csv`` and ``headline.md`` back byte for byte
+  (``tests/test_published.py``).
+Then the generated pages (``suites.pages``: docs/results.md, the README's results block) are written again.
+Like ``check``, it uses two rooms: the execution's block timings and the analysis's report.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from suites.store.runs import (RunDirError, WALL_TIME_COLUMNS, atomic_write_bytes, check_writable, read_manifest,
+                               read_records, write_manifest)
+
+ROOT = Path(__file__).resolve().parent.parent  # the checkout
+PUBLISHED = ROOT / "results" / "published"
+COMPRESSION = "zstd"
+
+
+def published_name(manifest: dict) -> str:
+    seeds = manifest.get("seeds") or []
+    plan = manifest.get("plan") or {}
+    count = "auto" if plan.get("adaptive") else str(len(seeds))
+    return f"{manifest['suite']['name']}-{'smoke' if manifest.get('smoke') else count}"
+
+
+def _scrub(value, run_dir: Path):
+    """Every absolute path of this machine, down to what a reader can use: the run folder's own paths
+    relative to it, the checkout's relative to the checkout, the home folder's as ~, others by name."""
+    if isinstance(value, dict):
+        return {k: _scrub(v, run_dir) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_scrub(v, run_dir) for v in value]
+    if not isinstance(value, str) or not value.startswith("/"):
+        return value
+    path = Path(value)
+    for base, shown in ((run_dir, "RUN_DIR"), (ROOT, "."), (Path.home(), "~")):
+        try:
+            rest = path.relative_to(base)
+        except ValueError:
+            continue
+        return shown if str(rest) == "." else f"{shown}/{rest}"
+    return path.name
+
+
+def check_publishable(run_dir: Path, manifest: dict) -> None:
+    status = manifest.get("status")
+    if status != "finished":
+        raise RunDirError(f"{run_dir}: the run's status is {status!r}; only a finished run without failed trials "
+                          "is published (--resume it first)")
+    if not (run_dir / "records.parquet").exists():
+        raise RunDirError(f"{run_dir}: no records.parquet (not a finished run folder)")
+
+
+def publish(run_dir: Path, to: Path | None = None, force: bool = False, pages: bool = True, log=print) -> Path:
+    from suites.analysis.report import make_report
+    from suites.execution.rates import block_timings
+
+    run_dir = Path(run_dir).resolve()
+    manifest = read_manifest(run_dir, require=("suite", "status"))
+    check_publishable(run_dir, manifest)
+    dest = Path(to) if to is not None else PUBLISHED / published_name(manifest)
+    if dest.exists() and any(dest.iterdir()):
+        if not force:
+            raise RunDirError(f"{dest}: already holds a published run (--force replaces it)")
+        shutil.rmtree(dest)
+    check_writable(dest, "published folder")
+    records = read_records(run_dir)
+    records = records.drop(columns=[c for c in WALL_TIME_COLUMNS if c in records])
+    atomic_write_bytes(dest / "records.parquet", records.to_parquet(index=False, compression=COMPRESSION))
+    timings = block_timings(run_dir)
+    atomic_write_bytes(dest / "timings.csv", timings.to_csv(index=False, float_format="%.6g").encode())
+    shown = _scrub(manifest, run_dir)
+    shown["published"] = {"from": run_dir.name, "records_without": WALL_TIME_COLUMNS,
+                          "compression": COMPRESSION}
+    write_manifest(dest, shown)
+    for path in sorted((run_dir / "artifacts").glob("knowledge-*.json")):
+        atomic_write_bytes(dest / "artifacts" / path.name, path.read_bytes())
+    make_report(dest, log=log)
+    size = sum(p.stat().st_size for p in dest.rglob("*") if p.is_file())
+    log(f"published {run_dir.name} -> {dest} ({size / 1e6:.1f} MB)")
+    if pages:
+        from suites.pages import write_pages
+
+        for page in write_pages():
+            log(f"wrote {page}")
+    return dest
+

@@ -1,0 +1,27 @@
+"""Every generated page is what its command writes today (python -m suites docs)."""
+
+import pytest
+
+from suites.pages import PageError, _with_block, stale_pages
+
+
+def test_every_generated_page_is_up_to_date():
+    assert stale_pages() == [], "run `python -m suites docs` and commit what it writes"
+
+
+def test_the_cli_page_has_every_command_and_option():
+    from suites.cli import build_parser
+    from suites.pages.cli_reference import cli_page
+
+    page = cli_page(build_parser())
+    for command in ("run", "report", "publish", "docs", "validate-stats", "watch", "evaluate"):
+        assert f"\n## {command}\n" in page
+    assert "`--seeds-per-trial S`" in page and "`--max-seeds MAX_SEEDS`" in page
+
+
+def test_a_block_replaces_only_its_marked_lines():
+    text = "prose\n<!-- generated: x -->\nold\n<!-- end generated: x -->\nmore prose\n"
+    assert _with_block(text, "x", "new\n", "p.md") == ("prose\n<!-- generated: x -->\nnew\n"
+                                                        "<!-- end generated: x -->\nmore prose\n")
+    with pytest.raises(PageError, match="p.md: no '<!-- generated: y -->'"):
+        _with_block(text, "y", "new\n", "p.md")

@@ -1,0 +1,82 @@
+"""A published run is checkable: its report comes back byte for byte from its own records."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from suites.publish import PUBLISHED
+
+RUNS = sorted(p for p in PUBLISHED.glob("*/records.parquet"))
+
+
+def test_a_run_is_published():
+    assert RUNS, "results/published/ holds no published run (python -m suites publish RUN_DIR)"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("records", RUNS, ids=lambda p: p.parent.name)
+def test_report_on_a_published_run_gives_back_its_claims_and_headline(records, tmp_path):
+    from suites.analysis.report import make_report
+
+    folder = records.parent
+    copy = tmp_path / folder.name
+    copy.mkdir()
+    for name in ("records.parquet", "manifest.json", "timings.csv"):
+        shutil.copy(folder / name, copy / name)
+    shutil.copytree(folder / "artifacts", copy / "artifacts")
+    make_report(copy, log=lambda *_: None)
+    for name in ("claims.csv", "headline.md"):
+        assert (copy / "report" / name).read_bytes() == (folder / "report" / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("records", RUNS, ids=lambda p: p.parent.name)
+def test_a_published_manifest_names_no_path_of_the_machine_it_ran_on(records):
+    def strings(value):
+        if isinstance(value, dict):
+            for v in value.values():
+                yield from strings(v)
+        elif isinstance(value, list):
+            for v in value:
+                yield from strings(v)
+        elif isinstance(value, str):
+            yield value
+
+    manifest = json.loads((records.parent / "manifest.json").read_text())
+    assert [s for s in strings(manifest) if s.startswith("/")] == []
+    assert "wall_time" not in __import__("pandas").read_parquet(records).columns
+
+
+def test_only_a_finished_run_is_published(tmp_path, capsys):
+    from suites import cli as suites_cli
+    from suites.store.runs import RUN_FORMAT, write_manifest
+
+    for status in ("running", "finished with failures", "interrupted"):
+        write_manifest(tmp_path, {"run_format": RUN_FORMAT, "suite": {"name": "normal"}, "status": status})
+        assert suites_cli.main(["publish", str(tmp_path), "--to", str(tmp_path / "out"), "--no-pages"]) == 2
+        err = capsys.readouterr().err
+        assert f"the run's status is {status!r}; only a finished run" in err and err.count("\n") == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_paths_of_the_machine_are_cut_to_what_a_reader_can_use(tmp_path):
+    from suites.publish import ROOT, _scrub
+
+    run = tmp_path / "runs" / "r1"
+    got = _scrub({"command": [str(ROOT / "suites" / "__main__.py"), "run", "normal", "--out", str(run)],
+                  "cache_dir": str(ROOT / "results" / "cache"), "file": str(run / "trials" / "a.parquet"),
+                  "other": "/opt/elsewhere/thing.toml", "n": 3, "token": "$RAY_AUTH_TOKEN_PATH"}, run)
+    assert got == {"command": ["./suites/__main__.py", "run", "normal", "--out", "RUN_DIR"],
+                   "cache_dir": "./results/cache", "file": "RUN_DIR/trials/a.parquet", "other": "thing.toml",
+                   "n": 3, "token": "$RAY_AUTH_TOKEN_PATH"}
+
+
+def test_the_readme_block_is_the_main_published_runs_headline():
+    from suites.pages import ROOT
+    from suites.pages.results import published_runs
+
+    main = [p for p in published_runs(PUBLISHED) if (p / "report" / "headline.md").exists()]
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("<!-- generated: results -->\n", 1)[1].split("<!-- end generated: results -->", 1)[0]
+    assert main and block == (main[0] / "report" / "headline.md").read_text()
