@@ -1,7 +1,7 @@
 """`python -m suites publish RUN_DIR`: a finished run, made checkable by a reader of the repository.
 
-It copies into ``results/published/<suite>-<seeds>/`` what the report is made from, and nothing
-that names this machine:
+It copies into ``results/published/<suite>-<seeds>/`` (``-ep<N>`` after it for a run with
+``--episodes N``) what the report is made from, and nothing that names this machine:
 - ``records.parquet``: the records, zstd, without ``wall_time`` (the only field two runs of one seed
   may differ in), so publishing a rerun of the same plan on the same machine type gives the same bytes;
 - ``timings.csv``: what ``wall_time`` said, one row per block (``suites.execution.rates``), which the
@@ -32,7 +32,8 @@ def published_name(manifest: dict) -> str:
     seeds = manifest.get("seeds") or []
     plan = manifest.get("plan") or {}
     count = "auto" if plan.get("adaptive") else str(len(seeds))
-    return f"{manifest['suite']['name']}-{'smoke' if manifest.get('smoke') else count}"
+    budget = f"-ep{plan['episodes']}" if plan.get("episodes") and not manifest.get("smoke") else ""  # --episodes N
+    return f"{manifest['suite']['name']}-{'smoke' if manifest.get('smoke') else count}{budget}"
 
 
 def _scrub(value, run_dir: Path):
