@@ -31,3 +31,13 @@ def kill_session(proc) -> None:
                 pass
         time.sleep(0.1)
     proc.wait(timeout=30)
+
+
+def output_of(proc, timeout: float) -> str:
+    """The output of a run started with ``start_new_session=True``, once it ends; whatever happens,
+    nothing it started outlives the test."""
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    finally:
+        kill_session(proc)
+    return out

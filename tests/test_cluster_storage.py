@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from processes import kill_session
+from processes import kill_session, output_of
 
 from suites.store import runs as results
 
@@ -191,10 +191,7 @@ def finished(cluster, tmp_path_factory):
     where = workplace(tmp_path_factory.mktemp("full"))
     run = start(cluster, where, str(where / "mine.toml"), "--smoke", "--seeds-per-trial", "1", "--out",
                 str(where / "run"))
-    try:
-        out, _ = run.communicate(timeout=900)
-    finally:
-        kill_session(run)
+    out = output_of(run, timeout=900)
     assert run.returncode == 0, out
     return where, out
 
@@ -224,10 +221,7 @@ def test_a_killed_driver_resumes_on_the_cluster(cluster, finished, tmp_path):
 
     resumed = start(cluster, where, str(where / "mine.toml"), "--resume", str(run_dir), "--cache-dir",
                     str(where / "cache"))
-    try:
-        out, _ = resumed.communicate(timeout=900)
-    finally:
-        kill_session(resumed)
+    out = output_of(resumed, timeout=900)
     assert resumed.returncode == 0, out
     assert f"{len(kept)} finished trials kept" in out
     for name, mtime in kept.items():  # finished trials were not run again

@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from processes import kill_session, session_pids
+from processes import kill_session, output_of, session_pids
 from suites.store import runs as results
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -61,10 +61,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(uninterrupted, tmp_path
 
     # one CPU now: the records must not depend on how many trials ran side by side
     resumed = start(*ARGS[:2], "--resume", str(broken_dir), "--num-cpus", "1", "--no-report")
-    try:
-        out, _ = resumed.communicate(timeout=600)
-    finally:
-        kill_session(resumed)
+    out = output_of(resumed, timeout=600)
     assert resumed.returncode == 0, out
     assert f"{len(kept)} finished trials kept" in out
 
@@ -107,10 +104,7 @@ def test_ctrl_c_is_an_interruption_and_resume_goes_on(uninterrupted, tmp_path):
     assert len(manifest["unfinished_trials"]) == 48 - len(finished)
 
     resumed = start(*ARGS[:2], "--resume", str(run_dir), "--num-cpus", "2", "--no-report")
-    try:
-        out, _ = resumed.communicate(timeout=600)
-    finally:
-        kill_session(resumed)
+    out = output_of(resumed, timeout=600)
     assert resumed.returncode == 0, out
     assert f"{len(finished)} finished trials kept" in out
     manifest = json.loads((run_dir / "manifest.json").read_text())
