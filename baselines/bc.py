@@ -18,26 +18,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from baselines.configs import BCConfig  # noqa: F401 (re-exported: the learner's own config)
 from baselines.mlp import NumpyMLP, mlp, set_torch_threads
 from baselines.obs_scale import ObsScale
-
-
-@dataclass
-class BCConfig:
-    hidden: int = 64  # RLBNK: every network is 2x64 (Tanh)
-    lr: float = 3e-3  # converges in ~100-150 epochs on 1600 CartPole pairs (1e-3 still improved at 300)
-    batch_size: int = 64  # ~25 steps per epoch on 1600 training pairs
-    max_epochs: int = 300  # an upper bound; early stopping ends training well before on CartPole
-    patience: int = 20  # epochs without a better held-out loss before stopping
-    min_delta: float = 1e-4  # an improvement smaller than this does not reset the patience
-    val_fraction: float = 0.2  # held-out share of the shuffled pairs (0: no split, train max_epochs)
-    weight_decay: float = 0.0  # Adam's L2 (none: early stopping is the regulariser)
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.val_fraction < 1.0:
-            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
-        if self.batch_size < 1 or self.max_epochs < 1 or self.patience < 1:
-            raise ValueError("batch_size, max_epochs and patience must be >= 1")
 
 
 @dataclass

@@ -71,55 +71,18 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Iterator, Sequence
 
 import numpy as np
 import torch
 
+from baselines.configs import DQfDConfig  # noqa: F401 (re-exported: the learner's own config)
 from baselines.mlp import mlp, set_torch_threads
 from baselines.obs_scale import ObsScale
 from baselines.records import EpisodeRecord
 from baselines.replay import Batch, NStepBuffer, PrioritizedReplay, demo_transitions
 from baselines.vector_env import as_vector
-
-
-@dataclass
-class DQfDConfig:
-    # --- the DQfD paper's values
-    n_step: int = 10  # Hester et al.: n = 10
-    lambda_n: float = 1.0  # weight of the n-step TD loss (paper)
-    lambda_e: float = 1.0  # weight of the large-margin loss (paper)
-    lambda_l2: float = 1e-5  # L2 on the weight matrices, explicit loss term (paper)
-    margin: float = 0.8  # l(a_E, a) for a != a_E (paper)
-    alpha: float = 0.4  # prioritization exponent (paper)
-    beta0: float = 0.6  # initial importance-sampling exponent, annealed linearly to 1 (paper)
-    eps_a: float = 0.001  # priority bonus of agent transitions (paper)
-    eps_d: float = 1.0  # priority bonus of demonstration transitions (paper)
-    epsilon: float = 0.01  # exploration after pre-training (paper)
-    # --- choices the paper leaves open at CartPole scale
-    gamma: float = 0.99  # the paper's discount; CartPole-v1 episodes last up to 500 steps
-    hidden: int = 64  # RLBNK: every network is 2x64 (Tanh)
-    lr: float = 1e-3  # Adam step for a 2x64 MLP on CartPole (the paper's 6.25e-5 is for Atari convnets)
-    adam_eps: float = 1e-8  # torch's default (the Atari 0.01/32 goes with the Atari lr)
-    batch_size: int = 64  # a common size for low-dimensional tasks; Atari used 32
-    buffer_size: int = 50_000  # agent part only (demos are extra): ~100+ CartPole episodes of agent data
-    pretrain_steps: int = 2_000  # ~64 passes over 2000 demo pairs at batch 64: the greedy net imitates well by then
-    target_update: int = 500  # updates between target copies: ~1-2 CartPole episodes late in training
-    train_freq: int = 1  # env steps per gradient update (DQfD: one update per step)
-    learning_starts: int = 0  # demos fill the replay, so updates can go on from the first step
-    huber_delta: float = 1.0  # DQN's Huber loss on both TD terms
-    max_grad_norm: float = 0.0  # global gradient-norm clip; 0 = off (DQfD does not clip, Huber bounds the TD gradient)
-    epsilon_start: float = 0.01  # optional linear decay from epsilon_start to epsilon ...
-    epsilon_decay_steps: int = 0  # ... over this many env steps; 0 = off: pre-training already gives a good greedy policy
-    tree_block: int = 32  # leaves per block of the two-level sum structure (fastest measured for ~50k rows)
-
-    def __post_init__(self) -> None:
-        if self.n_step < 1 or self.batch_size < 1 or self.train_freq < 1 or self.target_update < 1:
-            raise ValueError("n_step, batch_size, train_freq and target_update must be >= 1")
-        if not (self.eps_a > 0 and self.eps_d > 0):
-            raise ValueError("eps_a and eps_d must be positive (a zero priority is never replayed)")
 
 
 UNIFORM_CHUNK = 64  # rows of uniforms drawn per generator call (one call per seed per chunk)

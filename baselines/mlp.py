@@ -7,13 +7,21 @@ copy of its weights, refreshed after every update.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
-from torch import nn
+
+if TYPE_CHECKING:
+    from torch import nn
+
+# torch is imported where it is used: acting (experts, policies, the dry-run, the command line's
+# one-line errors) needs only numpy, and importing torch costs seconds per process
 
 
 def mlp(in_dim: int, out_dim: int, hidden: int = 64) -> nn.Sequential:
     """Linear-Tanh-Linear-Tanh-Linear; the output layer is left linear (logits or a value)."""
+    from torch import nn
+
     return nn.Sequential(
         nn.Linear(in_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, out_dim)
     )
@@ -38,6 +46,8 @@ class NumpyMLP:
 
     @classmethod
     def from_module(cls, module: nn.Sequential) -> "NumpyMLP":
+        from torch import nn
+
         linears = [m for m in module if isinstance(m, nn.Linear)]
         weights = []
         for layer in linears:
@@ -80,5 +90,7 @@ _HEAP_KEPT = False
 
 def set_torch_threads() -> None:
     """One torch thread per trial: trials run side by side on the cores, not inside one."""
+    import torch
+
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)

@@ -46,47 +46,19 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Iterator, Protocol, Sequence
 
 import numpy as np
 import torch
 from torch import nn
 
+from baselines.configs import PPOConfig  # noqa: F401 (re-exported: the learner's own config)
 from baselines.mlp import NumpyMLP, keep_freed_memory, mlp, set_torch_threads
 from baselines.obs_scale import ObsScale
 from baselines.records import EpisodeRecord
 from baselines.vector_env import as_vector
 
-TIMEOUT_MODES = ("bootstrap", "terminal")
 UNIFORM_CHUNK = 1024  # sampling uniforms drawn per seed at a time (the same stream as one by one)
-
-
-@dataclass
-class PPOConfig:
-    lr: float = 0.002
-    beta1: float = 0.9
-    beta2: float = 0.999
-    gamma: float = 0.99
-    k_epochs: int = 4
-    eps_clip: float = 0.2
-    update_timestep: int = 2000
-    hidden: int = 64
-    value_coef: float = 0.5
-    entropy_coef: float = 0.01
-    timeout: str = "bootstrap"
-    store_knowledge_steps: bool = False
-    adam_eps: float = 1e-8  # torch.optim.Adam's default, which PPO-PyTorch keeps
-
-    def __post_init__(self) -> None:
-        if self.timeout not in TIMEOUT_MODES:
-            raise ValueError(f"timeout must be one of {TIMEOUT_MODES}, got {self.timeout!r}")
-        checks = {"lr": self.lr > 0, "gamma": 0 < self.gamma <= 1, "eps_clip": 0 < self.eps_clip < 1,
-                  "k_epochs": self.k_epochs >= 1, "update_timestep": self.update_timestep >= 1,
-                  "hidden": self.hidden >= 1, "beta1": 0 <= self.beta1 < 1, "beta2": 0 <= self.beta2 < 1}
-        bad = [name for name, ok in checks.items() if not ok]  # NaN fails every comparison too
-        if bad:
-            raise ValueError(f"{bad[0]} = {getattr(self, bad[0])!r} is out of range")
 
 
 class Guide(Protocol):

@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import wasserstein_distance
 
 NEGATIVE, SMALL, POSITIVE = 0, 1, 2
 CONCEPTS = ("Negative", "Small", "Positive")
@@ -42,6 +41,8 @@ def niw(feature: np.ndarray, actions: np.ndarray, delta: float, n_actions: int) 
     ``actions`` are integer labels 0..n_actions-1 whose numeric order is the physical order
     (the Wasserstein distance depends on it when there are more than two actions).
     """
+    from scipy.stats import wasserstein_distance  # here: scipy.stats takes seconds to import
+
     actions = np.asarray(actions, dtype=np.int64)
     if len(actions) == 0:
         raise ValueError("NIW needs at least one sample")

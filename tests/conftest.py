@@ -35,3 +35,9 @@ def no_warnings():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         yield
+
+
+def pytest_collection_modifyitems(config, items):
+    """The end-to-end runs (marked slow) first: under xdist, a minutes-long test handed out last is
+    the whole run's tail, while short tests fill the gaps beside long ones."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

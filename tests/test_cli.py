@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+E2E = str(ROOT / "tests" / "data" / "e2e.toml")  # a method of each kind on CartPole, 4 arms
 
 
 def cli(*args, cwd=None, timeout=600):
@@ -122,72 +123,15 @@ def test_output_folder_holding_another_run_is_refused(tmp_path):
     assert out.returncode == 2 and "not empty" in out.stderr
 
 
-@pytest.mark.slow
-def test_smoke_run_end_to_end(tmp_path):
-    run_dir = tmp_path / "run"
-    mask = os.umask(0o022)  # the run inherits it, as from a user's shell
-    try:
-        out = cli("run", "normal", "--smoke", "--num-cpus", "2", "--out", str(run_dir))
-    finally:
-        os.umask(mask)
-    assert out.returncode == 0, out.stdout + out.stderr
-    written = [run_dir / "records.parquet", run_dir / "manifest.json",
-               *(p for d in ("trials", "policies", "artifacts", "report") for p in (run_dir / d).iterdir())]
-    assert {p.relative_to(run_dir).as_posix(): oct(p.stat().st_mode & 0o777) for p in written
-            if p.stat().st_mode & 0o777 != 0o644} == {}  # what a plain open() gives under umask 022
-    assert "[  1/" in out.stdout and "ETA" in out.stdout  # progress lines, not Ray's logs
-    records = pd.read_parquet(run_dir / "records.parquet")
-    assert set(records["method"]) == {"ppo", "rlbnk_switch", "rlbnk_concat", "dqfd", "bc", "expert", "knowledge",
-                                      "rlbnk_switch_table2"}
-    assert set(records["setting"]) == {"cartpole", "catcher", "flappybird"}
-    assert len(pd.read_csv(run_dir / "records.csv")) == len(records)
-    manifest = json.loads((run_dir / "manifest.json").read_text())
-    assert manifest["status"] == "finished" and manifest["failed_trials"] == []
-    assert manifest["packages"]["torch"].startswith("2.13")
-    assert all(len(h) == 64 for h in manifest["demonstrations"].values())
-    report = (run_dir / "report" / "report.md").read_text()
-    assert "![normal](fig_normal.png)" in report and "NIW per threshold" in report
-    assert (run_dir / "report" / "fig_normal.png").stat().st_size > 10_000
-    assert "## Claims" in report and (run_dir / "report" / "report.html").exists()
-    # the report regenerates from the records alone, byte for byte
-    files = sorted(p.name for p in (run_dir / "report").iterdir())
-    first = {name: (run_dir / "report" / name).read_bytes() for name in files}
-    again = cli("report", str(run_dir))
-    assert again.returncode == 0, again.stderr
-    assert {name: (run_dir / "report" / name).read_bytes() for name in files} == first
-    board = cli("leaderboard", str(run_dir), "--out", str(tmp_path / "board"))
-    assert board.returncode == 0, board.stderr
-    assert "| 1 |" in (tmp_path / "board" / "leaderboard.md").read_text()
-    assert (tmp_path / "board" / "leaderboard.csv").exists() and (tmp_path / "board" / "leaderboard.html").exists()
-    # published, then re-made from the published folder alone: the same claims and headline
-    shown = tmp_path / "published"
-    published = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
-    assert published.returncode == 0, published.stderr
-    assert f"published run -> {shown}" in published.stdout
-    assert "wall_time" not in pd.read_parquet(shown / "records.parquet").columns
-    assert str(tmp_path) not in (shown / "manifest.json").read_text()
-    copy = tmp_path / "copy"
-    copy.mkdir()
-    for name in ("records.parquet", "manifest.json", "timings.csv"):
-        (copy / name).write_bytes((shown / name).read_bytes())
-    again = cli("report", str(copy))
-    assert again.returncode == 0, again.stderr
-    for name in ("claims.csv", "headline.md"):
-        assert (copy / "report" / name).read_bytes() == (shown / "report" / name).read_bytes(), name
-    refused = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
-    assert refused.returncode == 2 and "already holds a published run (--force replaces it)" in refused.stderr
-
-
 def test_adaptive_seeds_end_to_end(tmp_path):
     """--seeds auto on a real local Ray: rounds of seeds, the report names the rounds, resume is a no-op."""
     run_dir = tmp_path / "run"
-    args = ["run", "sparse_reward", "--smoke", "--seeds", "auto", "--round-seeds", "2", "--max-seeds", "4",
-            "--num-cpus", "2"]
+    args = ["run", E2E, "--smoke", "--seeds", "auto", "--round-seeds", "2", "--max-seeds", "4", "--num-cpus", "2"]
     dry = cli(*args, "--dry-run")
     assert dry.returncode == 0 and "rounds at [2, 4] seeds (pocock alpha spending)" in dry.stdout, dry.stderr
     out = cli(*args, "--out", str(run_dir))
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "round 1/2: 15 arms at 2 seeds, 30 trials to run" in out.stdout
+    assert "round 1/2: 4 arms at 2 seeds, 8 trials to run" in out.stdout
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["plan"]["seeds"] == "auto" and manifest["adaptive"]["looks"] == [2, 4]
     rounds = manifest["adaptive"]["rounds"]
@@ -199,9 +143,9 @@ def test_adaptive_seeds_end_to_end(tmp_path):
             assert set(got) >= set(range(r["seeds"])), arm
     report = (run_dir / "report" / "report.md").read_text()
     assert "pocock-type spending function" in report and "| decided |" in report
-    again = cli("run", "sparse_reward", "--resume", str(run_dir), "--num-cpus", "2", "--no-report")
+    again = cli("run", E2E, "--resume", str(run_dir), "--num-cpus", "2", "--no-report")
     assert again.returncode == 0, again.stdout + again.stderr
-    assert "round 1/2: 15 arms at 2 seeds, 0 trials to run" in again.stdout
+    assert "round 1/2: 4 arms at 2 seeds, 0 trials to run" in again.stdout
 
 
 def test_unreachable_cluster_is_one_line_and_writes_nothing(tmp_path):
@@ -247,31 +191,79 @@ def test_resume_with_a_corrupt_knowledge_module(tmp_path):
 
 
 @pytest.mark.slow
-def test_smoke_run_of_every_suite(tmp_path):
+def test_smoke_run_of_every_suite_end_to_end(tmp_path):
     """`all` includes every suite of the paper's settings: each setting of each runs through the CLI at a
-    tiny budget (the studies beyond the paper have smoke tests of their own)."""
+    tiny budget (the studies beyond the paper have smoke tests of their own). The one run then serves
+    what a user does next: its files, the report again from the records, the leaderboard, publishing."""
     from suites.definition.registry import DEFS_DIR, list_suites, load_suite, read_file
 
     included = read_file(DEFS_DIR / "all.toml")["include"]
     assert set(list_suites()) - set(included) - {"all"} == set(BEYOND_THE_PAPER)
-    out = cli("run", "all", "--smoke", "--num-cpus", "2", "--out", str(tmp_path / "all"))
+    run_dir = tmp_path / "all"
+    mask = os.umask(0o022)  # the run inherits it, as from a user's shell
+    try:
+        out = cli("run", "all", "--smoke", "--num-cpus", "2", "--out", str(run_dir), timeout=1800)
+    finally:
+        os.umask(mask)
     assert out.returncode == 0, out.stdout + out.stderr
-    records = pd.read_parquet(tmp_path / "all" / "records.parquet")
+    written = [run_dir / "records.parquet", run_dir / "manifest.json",
+               *(p for d in ("trials", "policies", "artifacts", "report") for p in (run_dir / d).iterdir())]
+    assert {p.relative_to(run_dir).as_posix(): oct(p.stat().st_mode & 0o777) for p in written
+            if p.stat().st_mode & 0o777 != 0o644} == {}  # what a plain open() gives under umask 022
+    assert "[  1/" in out.stdout and "ETA" in out.stdout  # progress lines, not Ray's logs
+    records = pd.read_parquet(run_dir / "records.parquet")
     for name in included:
         for setting in load_suite(name).settings:
             got = records[records["setting"] == setting.name]
             assert set(got["method"]) == set(setting.methods), (name, setting.name)
             for phi in setting.noise:
                 assert (records["setting"] == setting.noise_setting(phi)).any()
-    report = tmp_path / "all" / "report"
+    assert len(pd.read_csv(run_dir / "records.csv")) == len(records)
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["status"] == "finished" and manifest["failed_trials"] == []
+    assert manifest["packages"]["torch"].startswith("2.13")
+    assert all(len(h) == 64 for h in manifest["demonstrations"].values())
+    report = run_dir / "report"
     assert {"fig_normal.png", "fig_sparse_reward.png", "fig_generalization.png", "fig_noise.png",
             "claims_forest.png"} <= {p.name for p in report.iterdir()}
+    text = (report / "report.md").read_text()
+    assert "![normal](fig_normal.png)" in text and "NIW per threshold" in text
+    assert (report / "fig_normal.png").stat().st_size > 10_000
+    assert "## Claims" in text and (report / "report.html").exists()
     per_seed = pd.read_csv(report / "per_seed.csv")  # the claims' table, with each task's ceiling
     assert not per_seed.duplicated(["setting", "method", "seed"]).any()
     caps = per_seed.groupby("setting")["return_cap"].max()
     assert caps["cartpole"] == 500.0 and caps["pole_length"] == 500.0 and np.isnan(caps["catcher"])
-    again = cli("report", str(tmp_path / "all"), str(tmp_path / "all"))  # several folders at once
+
+    # the report regenerates from the records alone, byte for byte
+    files = sorted(p.name for p in report.iterdir())
+    first = {name: (report / name).read_bytes() for name in files}
+    again = cli("report", str(run_dir))
     assert again.returncode == 0, again.stderr
+    assert {name: (report / name).read_bytes() for name in files} == first
+    board = cli("leaderboard", str(run_dir), "--out", str(tmp_path / "board"))
+    assert board.returncode == 0, board.stderr
+    assert "| 1 |" in (tmp_path / "board" / "leaderboard.md").read_text()
+    assert (tmp_path / "board" / "leaderboard.csv").exists() and (tmp_path / "board" / "leaderboard.html").exists()
+    # published, then re-made from the published folder alone: the same claims and headline
+    shown = tmp_path / "published"
+    published = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
+    assert published.returncode == 0, published.stderr
+    assert f"published all -> {shown}" in published.stdout
+    assert "wall_time" not in pd.read_parquet(shown / "records.parquet").columns
+    assert str(tmp_path) not in (shown / "manifest.json").read_text()
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for name in ("records.parquet", "manifest.json", "timings.csv"):
+        (copy / name).write_bytes((shown / name).read_bytes())
+    again = cli("report", str(copy))
+    assert again.returncode == 0, again.stderr
+    for name in ("claims.csv", "headline.md"):
+        assert (copy / "report" / name).read_bytes() == (shown / "report" / name).read_bytes(), name
+    refused = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
+    assert refused.returncode == 2 and "already holds a published run (--force replaces it)" in refused.stderr
+    several = cli("report", str(run_dir), str(run_dir))  # several folders at once
+    assert several.returncode == 0, several.stderr
 
 
 # run elsewhere: sensitivity in tests/test_sensitivity_run.py, obs_norm's scaling in tests/test_obs_scale.py

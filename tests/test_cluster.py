@@ -17,6 +17,7 @@ import pytest
 from processes import kill_session
 
 ROOT = Path(__file__).resolve().parent.parent
+SUITE = str(ROOT / "tests" / "data" / "e2e.toml")  # a method of each kind, 8 trials
 RAY = Path(sys.executable).parent / "ray"
 
 
@@ -59,7 +60,7 @@ def cluster():
 def run_on(cluster, tmp_path, **env_vars):
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
     env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path), **env_vars)  # no ~/.ray token to fall back on
-    return subprocess.run([sys.executable, "-m", "suites", "run", "normal", "--smoke", "--address",
+    return subprocess.run([sys.executable, "-m", "suites", "run", SUITE, "--smoke", "--address",
                            cluster["address"], "--out", str(tmp_path / "run"), "--no-report"], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=600)
 
@@ -78,4 +79,4 @@ def test_run_on_an_existing_cluster(cluster, tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     assert "on 1 CPUs" in out.stdout  # the cluster's resources, not this machine's
     records = pd.read_parquet(tmp_path / "run" / "records.parquet")
-    assert records["method"].nunique() == 8 and records["setting"].nunique() == 3
+    assert records["method"].nunique() == 4 and records["setting"].nunique() == 1

@@ -17,8 +17,12 @@ import pytest
 from processes import kill_session, output_of, session_pids
 from suites.store import runs as results
 
+pytestmark = pytest.mark.xdist_group("resume")  # one worker runs the uninterrupted run for all three
+
 ROOT = Path(__file__).resolve().parent.parent
-ARGS = ["run", "normal", "--smoke", "--seeds", "2", "--episodes", "15", "--num-cpus", "2", "--no-report"]
+SUITE = str(Path(__file__).resolve().parent / "data" / "e2e.toml")  # a method of each kind, 8 trials
+TRIALS = 8
+ARGS = ["run", SUITE, "--smoke", "--seeds", "2", "--episodes", "15", "--num-cpus", "2", "--no-report"]
 
 
 def start(*args):
@@ -92,8 +96,8 @@ def test_ctrl_c_is_an_interruption_and_resume_goes_on(uninterrupted, tmp_path):
         kill_session(proc)
     assert proc.returncode == 130, out
     last = out.splitlines()[-1]
-    match = re.fullmatch(r"interrupted: (\d+) of 48 trials finished; resume with python -m suites run normal "
-                         r"--resume (.+)", last)
+    match = re.fullmatch(rf"interrupted: (\d+) of {TRIALS} trials finished; resume with python -m suites run "
+                         rf"{re.escape(SUITE)} --resume (.+)", last)
     assert match and match.group(2) == str(run_dir), out
     assert "Traceback" not in out and "failed" not in out and "KeyboardInterrupt" not in out, out
     finished = sorted(p.stem for p in (run_dir / "trials").glob("*.parquet"))
@@ -101,7 +105,7 @@ def test_ctrl_c_is_an_interruption_and_resume_goes_on(uninterrupted, tmp_path):
     assert not list((run_dir / "trials").glob("*.error"))
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["status"] == "interrupted" and "failed_trials" not in manifest
-    assert len(manifest["unfinished_trials"]) == 48 - len(finished)
+    assert len(manifest["unfinished_trials"]) == TRIALS - len(finished)
 
     resumed = start(*ARGS[:2], "--resume", str(run_dir), "--num-cpus", "2", "--no-report")
     out = output_of(resumed, timeout=600)

@@ -196,12 +196,13 @@ def test_the_estimate_against_a_finished_runs_clocks(tmp_path):
 def test_calibrate_times_every_kind_and_the_estimate_uses_it(tmp_path, monkeypatch):
     from suites.execution import timing
 
-    for name, value in {"PPO_UPDATE": 20, "BUDGET_S": 0.05, "DEMO_PAIRS": 200, "FIT_PAIRS": 20, "DQFD_PRETRAIN": 2,
+    for name, value in {"PPO_UPDATE": 20, "BUDGET_S": 0.05, "DEMO_PAIRS": 200, "DQFD_PRETRAIN": 2,
                         "PPO_SEEDS": (1, 2), "DQFD_SEEDS": (1, 2), "GUIDE_SEEDS": 2}.items():
         monkeypatch.setattr(timing, name, value)
     monkeypatch.setattr(timing, "STEPS_PER_SEED", {"ppo": 41, "dqfd": 20})
     result = timing.calibrate(jobs=1, log=lambda line: None)
-    assert set(result["rates"]) == {"ppo", "ppo_switch", "ppo_concat", "dqfd", "eval", "checkpoint"}
+    assert set(result["rates"]) == {"ppo", "ppo_switch", "ppo_concat", "dqfd", "eval", "checkpoint", "eval@catcher",
+                                    "eval@flappybird"}
     assert all(r > 0 for row in result["rates"].values() for r in row.values()) and result["fit"]["bc"] > 0
     rates.write_cache(tmp_path, result)
     source = rates.load(tmp_path, tmp_path / "no-published")

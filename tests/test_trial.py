@@ -196,6 +196,8 @@ def test_a_seeds_records_do_not_depend_on_its_block(suite, setting, method, para
         run_dir = tmp_path / name
         spec = planned(suite, run_dir, setting, method, seeds)[0]
         spec["params"].update(params or {})
+        if method == "dqfd":  # one update per env step: 6 episodes still put a checkpoint mid-training
+            spec["episodes"] = 6
         spec["cache_dir"] = str(run_dir / "cache")  # PPO-finetune pre-trains its block's seeds together
         summary = run_trial(spec)
         assert summary["seeds"] == len(seeds)

@@ -47,10 +47,10 @@ USER_FILES = ("tasks", "methods")  # <kind>.toml next to a suite file: the user'
 
 # learner -> the config dataclass its `params` are checked against ("module:Class")
 LEARNER_CONFIGS = {
-    "ppo": "baselines.ppo:PPOConfig",
-    "ppo_finetune": "baselines.ppo:PPOConfig",
-    "dqfd": "baselines.dqfd:DQfDConfig",
-    "bc": "baselines.bc:BCConfig",
+    "ppo": "baselines.configs:PPOConfig",
+    "ppo_finetune": "baselines.configs:PPOConfig",
+    "dqfd": "baselines.configs:DQfDConfig",
+    "bc": "baselines.configs:BCConfig",
     "expert": None,
     "knowledge": None,
 }
@@ -284,7 +284,7 @@ class Method:
 
 
 def config_class(learner: str):
-    """The config dataclass of a learner (imported on demand: DQfD and BC pull in more code)."""
+    """The config dataclass of a learner (baselines.configs: no torch, no learner code)."""
     module, name = LEARNER_CONFIGS[learner].split(":")
     return getattr(importlib.import_module(module), name)
 

@@ -1,8 +1,8 @@
 """``python -m suites calibrate``: each learner timed on this machine, for the estimate.
 
 PPO (plain and with each RLBNK guide), DQfD, a fixed policy's evaluation and a learner's greedy
-checkpoint, at a few seeds per block S, each through the learner's own code on CartPole, plus BC's
-fit per demonstration pair; about half a minute in all. The same timings run at once on every CPU
+checkpoint, at a few seeds per block S, each through the learner's own code on CartPole, the PLE
+games' experts, and BC's fit per demonstration pair; about a minute in all. The same timings run at once on every CPU
 this process may use (one torch thread each), because a run keeps every core busy and a core beside
 busy ones is slower (memory traffic). The rates, medians over those copies, go to
 ``<cache>/rates.json`` with the CPU model (:mod:`suites.execution.rates` reads them).
@@ -22,11 +22,13 @@ PPO_SEEDS = (1, 5, 10)
 DQFD_SEEDS = (1, 5, 10)
 GUIDE_SEEDS = 5  # a guide's cost is per step: one S, the rest from PPO's batching gain
 EVAL_SEEDS = (1, 10)
-PPO_UPDATE = 500  # steps per seed between updates here (2000 in a run): the update's cost per step is the same
-STEPS_PER_SEED = {"ppo": 2 * PPO_UPDATE + 1, "dqfd": 1_000}  # PPO: two updates; DQfD updates every step
+PLE_TASKS = ("catcher", "flappybird")  # each game's own expert at max(EVAL_SEEDS) rows
+# steps per seed between updates, as in a run: at 500 the timing ran at half the in-run rate (4,238
+# against 8,038 env steps/s at S = 5), an update's fixed cost spread over a quarter of the steps
+PPO_UPDATE = 2_000
+STEPS_PER_SEED = {"ppo": PPO_UPDATE + 1, "dqfd": 1_000}  # PPO: one update; DQfD updates every step
 BUDGET_S = 2.5  # a timing stops here even short of its steps (a slow machine stays under a minute)
 DEMO_PAIRS = 2_000
-FIT_PAIRS = 300  # BC's fit is timed on this many of them
 DQFD_PRETRAIN = 100  # pre-training updates before the timed steps (a real block's are in its clock)
 
 
@@ -62,7 +64,8 @@ def time_learners(_job: int = 0) -> dict:
     from rlbnk.knowledge import KnowledgeModule
     from rlbnk.policies import ConcatPolicy, SwitchPolicy
     from suites.definition.protocol import EVAL_EPISODES
-    from suites.envs.vector import VectorCartPole
+    from suites.definition.registry import load_tasks
+    from suites.envs.vector import VectorCartPole, make_vector_env
     from suites.execution.evaluation import greedy_episodes
     from suites.experts import load_expert
 
@@ -86,29 +89,31 @@ def time_learners(_job: int = 0) -> dict:
     for s in EVAL_SEEDS:
         act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731 (one row at a time, as trial._Rows)
         rates.setdefault("eval", {})[s] = _eval_rate(evaluate, act, VectorCartPole, s)
+    tasks = load_tasks()
+    for name in PLE_TASKS:  # their experts are controllers in Python: FlappyBird's ran 2,935 env steps/s in a run
+        task = tasks[name]
+        expert, _ = load_expert(task.env, task.expert)
+        act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731
+        rates[f"eval@{name}"] = {max(EVAL_SEEDS): _eval_rate(evaluate, act, lambda n: make_vector_env(task, n),
+                                                             max(EVAL_SEEDS), episodes=1)}
     policy = PPO(4, 2, PPOConfig(), seeds=[0]).policy(0)
     venv, steps, start = VectorCartPole(EVAL_EPISODES), 0, time.perf_counter()
     while time.perf_counter() - start < 0.5:
         steps += int(greedy_episodes(policy.decide_batch, venv, list(range(EVAL_EPISODES)))["length"].sum())
     rates["checkpoint"] = {EVAL_EPISODES: steps / (time.perf_counter() - start)}
     start = time.perf_counter()
-    train_bc(_first(demos, FIT_PAIRS), 2, BCConfig(), 0)
-    return {"rates": rates, "fit": {"bc": (time.perf_counter() - start) / FIT_PAIRS}}
-
-
-def _first(demos, n: int):
-    """The first ``n`` pairs, as the object train_bc reads (``obs`` and ``actions``)."""
-    from types import SimpleNamespace
-
-    return SimpleNamespace(obs=demos.obs[:n], actions=demos.actions[:n])
+    train_bc(demos, 2, BCConfig(), 0)  # all of a run's pairs: early stopping makes the epochs depend on them
+    return {"rates": rates, "fit": {"bc": (time.perf_counter() - start) / DEMO_PAIRS}}
 
 
 def _eval_rate(evaluate, act, make_venv, seeds: int, episodes: int = 4) -> float:
     """Env steps/s of the fixed policies' loop: ``episodes`` whole episodes per row."""
     start, steps = time.perf_counter(), 0
-    for _, record in evaluate(act, make_venv(seeds), episodes, list(range(seeds))):
+    for n, (_, record) in enumerate(evaluate(act, make_venv(seeds), episodes, list(range(seeds))), 1):
         steps += record.length
-        if time.perf_counter() - start > BUDGET_S:
+        # stop between rounds of rows only: rows that end together come out one by one (FlappyBird's
+        # 10 rows of 1,000 steps at once read as 362 env steps/s when cut after the first)
+        if n % seeds == 0 and time.perf_counter() - start > BUDGET_S:
             break
     return steps / (time.perf_counter() - start)
 

@@ -32,7 +32,6 @@ import pandas as pd
 
 from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
-from baselines.ppo import PPO, PPOConfig
 from rlbnk.knowledge import SeedKnowledge
 from rlbnk.policies import knowledge_actions, make_guide
 from suites.definition import protocol
@@ -185,6 +184,8 @@ def pretrained_states(spec: dict, task, made=lambda name, data: None) -> list[di
             stack.enter_context(_locked(paths[seed].with_suffix(".lock")))
         missing = [seed for seed in seeds if not paths[seed].exists()]
         if missing:
+            from baselines.ppo import PPO, PPOConfig
+
             agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), missing,
                         obs_scale=obs_scale(spec, task))
             source = make_vector_env(task, len(missing), setting["source_physics"])
@@ -238,6 +239,8 @@ def learner_records(spec: dict, task, knowledge, made=lambda name, data: None):
     env = training_env(spec, task)
     scale = obs_scale(spec, task)
     if learner in ("ppo", "ppo_finetune"):
+        from baselines.ppo import PPO, PPOConfig  # the learners, here: the planner imports this module too
+
         agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds,
                     make_guide(spec["method"]["guide"], knowledge, spec["method"]["threshold"]),
                     obs_scale=scale)

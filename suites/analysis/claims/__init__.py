@@ -8,9 +8,18 @@
 - :mod:`.results`: the typed results; :mod:`.render`: tables.
 """
 
-from suites.analysis.claims.evaluate import evaluate_claims, sequential_claims, undecided
-from suites.analysis.claims.render import results_frame, verdict_markdown
-from suites.analysis.claims.results import VERDICTS, ClaimResult, ElementResult
+from importlib import import_module
 
-__all__ = ["evaluate_claims", "sequential_claims", "undecided", "results_frame", "verdict_markdown", "VERDICTS",
-           "ClaimResult", "ElementResult"]
+# Loaded on first use (PEP 562): the statistics import scipy.stats, seconds per process, and the
+# command line needs only this package's error types to start.
+_HOME = {"evaluate_claims": "evaluate", "sequential_claims": "evaluate", "undecided": "evaluate",
+         "results_frame": "render", "verdict_markdown": "render",
+         "VERDICTS": "results", "ClaimResult": "results", "ElementResult": "results"}
+
+__all__ = list(_HOME)
+
+
+def __getattr__(name: str):
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(f"{__name__}.{_HOME[name]}"), name)
