@@ -147,13 +147,14 @@ def _code_hash() -> str:
     that made it."""
     import hashlib
 
+    import baselines.configs
     import baselines.mlp
     import baselines.ppo
     import baselines.vector_env
     import suites.envs.vector
 
     digest = hashlib.sha256()
-    for module in (baselines.ppo, baselines.mlp, baselines.vector_env, suites.envs.vector):
+    for module in (baselines.ppo, baselines.configs, baselines.mlp, baselines.vector_env, suites.envs.vector):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:12]
 
