@@ -2,9 +2,9 @@
 
 PPO (plain and with each RLBNK guide), DQfD, a fixed policy's evaluation and a learner's greedy
 checkpoint, at a few seeds per block S, each through the learner's own code on CartPole, the PLE
-games' experts, and BC's fit per demonstration pair; about a minute in all. The same timings run at once on every CPU
-this process may use (one torch thread each), because a run keeps every core busy and a core beside
-busy ones is slower (memory traffic). The rates, medians over those copies, go to
+games' experts, and BC's fit per demonstration pair; about a minute in all. The same timings run at
+once on every CPU this process may use (one torch thread each), because a run keeps every core busy
+and a core beside busy ones is slower (memory traffic). The rates, medians over those copies, go to
 ``<cache>/rates.json`` with the CPU model (:mod:`suites.execution.rates` reads them).
 """
 
