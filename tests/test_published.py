@@ -80,3 +80,19 @@ def test_the_readme_block_is_the_main_published_runs_headline():
     readme = (ROOT / "README.md").read_text()
     block = readme.split("<!-- generated: results -->\n", 1)[1].split("<!-- end generated: results -->", 1)[0]
     assert main and block == (main[0] / "report" / "headline.md").read_text()
+
+
+@pytest.mark.parametrize("records", RUNS, ids=lambda p: p.parent.name)
+def test_calibrate_check_reads_a_published_runs_block_clocks(records):
+    """Its records carry no wall_time: `calibrate --check` takes the clocks from its timings.csv."""
+    import pandas as pd
+
+    from suites.execution.accuracy import estimate_vs_measured
+
+    folder = records.parent
+    out = estimate_vs_measured(folder)
+    blocks = pd.read_csv(folder / "timings.csv")
+    wall = round(json.loads((folder / "manifest.json").read_text())["wall_time_s"])
+    assert out.splitlines()[0].startswith(f"{folder.name}: {len(blocks)} blocks on ")
+    assert f"measured {blocks['seconds'].sum() / 60:.1f} (block clocks)" in out
+    assert f"wall: measured {wall // 60}:{wall % 60:02d};" in out

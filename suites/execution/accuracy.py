@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
+
 from suites.execution import rates as measured
 from suites.execution.cost import estimate_seconds
 from suites.execution.schedule import order, simulate
@@ -33,7 +35,9 @@ def estimate_vs_measured(run_dir: Path, source: measured.Rates | None = None, sh
         raise RunDirError(f"{run_dir}: an adaptive run (--seeds auto): its rounds are not one plan")
     file = ((manifest.get("suite") or {}).get("definitions") or {}).get("file")
     suite = suite_named(file or key["suite"])
-    timings = measured.block_timings(run_dir)
+    published = run_dir / measured.TIMINGS_FILE
+    # a published run's records have no wall_time: its block clocks were kept in timings.csv
+    timings = pd.read_csv(published) if published.exists() else measured.block_timings(run_dir)
     cpus = measured.run_cpus(manifest)
     with extended(suite.definitions):
         source = source or measured.current()
