@@ -21,7 +21,7 @@ def run_check(update: bool = False, num_cpus: int | None = None, smoke: bool = T
     """Exit status: 0 the gate passes (or the reference was written), 1 it fails.
 
     ``smoke=False`` skips gate 1 where the caller has just run it another way (CI: the test suite's
-    ``test_smoke_run_of_every_suite`` runs the same ``all --smoke``)."""
+    ``test_smoke_run_of_every_suite_end_to_end`` runs the same ``all --smoke``)."""
     with tempfile.TemporaryDirectory(prefix="suites-check-") as tmp:
         tmp = Path(tmp)
         if smoke:
