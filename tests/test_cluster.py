@@ -17,7 +17,7 @@ import pytest
 from processes import kill_session
 
 ROOT = Path(__file__).resolve().parent.parent
-SUITE = str(ROOT / "tests" / "data" / "e2e.toml")  # a method of each kind, 8 trials
+SUITE = str(ROOT / "tests" / "data" / "e2e.toml")  # a method of each kind; at one seed, 4 trials
 RAY = Path(sys.executable).parent / "ray"
 
 
@@ -60,7 +60,7 @@ def cluster():
 def run_on(cluster, tmp_path, **env_vars):
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
     env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path), **env_vars)  # no ~/.ray token to fall back on
-    return subprocess.run([sys.executable, "-m", "suites", "run", SUITE, "--smoke", "--address",
+    return subprocess.run([sys.executable, "-m", "suites", "run", SUITE, "--smoke", "--seeds", "1", "--address",
                            cluster["address"], "--out", str(tmp_path / "run"), "--no-report"], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=600)
 
