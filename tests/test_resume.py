@@ -38,7 +38,7 @@ def records(run_dir):
     return frame[keep].sort_values(["setting", "method", "seed", "phase", "episode"]).reset_index(drop=True)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")  # not module: the slow tests run first, other modules' between these
 def uninterrupted(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("full") / "run"
     full = start(*ARGS, "--out", str(run_dir))
