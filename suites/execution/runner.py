@@ -514,8 +514,8 @@ def _execute(the_plan: Plan, run_dir: Path, num_cpus: int | None, address: str |
         specs = trial_specs(the_plan, todo, run_dir, cache, calibrate, log)
         manifest.planned(the_plan, specs, cache)
         if resume:
-            for stale in [*run_dir.glob("trials/.*.tmp"), *run_dir.glob("policies/.*.tmp")]:
-                stale.unlink(missing_ok=True)  # a killed driver's half-written file (the driver alone writes here)
+            for folder in ("trials", "policies"):  # a killed driver's half-written files (it alone writes there)
+                runs.remove_temporaries(run_dir / folder)
             manifest.resumed(done_before, [t.id for group in todo for t in group])
             log(f"resuming: {len(done_before)} finished trials kept, {sum(map(len, todo))} to run")
         if specs:

@@ -94,11 +94,20 @@ def _umask() -> int:
     return mask
 
 
+TEMP_SUFFIX = ".tmp"  # atomic_write_bytes's temporaries: ".<name>.<random>.tmp" beside the file
+
+
+def remove_temporaries(folder: Path) -> None:
+    """Delete the temporaries a killed writer left in ``folder`` (call only while nothing writes there)."""
+    for stale in Path(folder).glob(f".*{TEMP_SUFFIX}"):
+        stale.unlink(missing_ok=True)
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``path`` whole or not at all (a temporary file, then a rename), with the mode a plain
     ``open()`` would give it: mkstemp creates 0600, which would hide a shared results folder from the lab."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
     try:
         os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as fh:
