@@ -279,7 +279,10 @@ def cmd_list(target: str | None = None) -> int:
 def cmd_run(args) -> int:
     from suites.definition.registry import extended, suite_named
 
+    from suites.execution import rates
+
     suite = suite_named(args.suite)
+    rates.use_cache(args.cache_dir)  # the estimate reads the calibration stored with the run's cache
     with extended(suite.definitions):  # a suite file's own tasks and methods, for everything the run does
         return _run(args, suite)
 

@@ -123,6 +123,7 @@ def test_output_folder_holding_another_run_is_refused(tmp_path):
     assert out.returncode == 2 and "not empty" in out.stderr
 
 
+@pytest.mark.slow
 def test_adaptive_seeds_end_to_end(tmp_path):
     """--seeds auto on a real local Ray: rounds of seeds, the report names the rounds, resume is a no-op."""
     run_dir = tmp_path / "run"

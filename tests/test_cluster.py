@@ -27,6 +27,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+pytestmark = pytest.mark.xdist_group("cluster")  # one worker starts the head for both tests
+
+
 @pytest.fixture(scope="module")
 def cluster():
     port = free_port()

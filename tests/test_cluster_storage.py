@@ -51,6 +51,7 @@ def can_hide_folders() -> bool:
 
 
 pytestmark = [pytest.mark.slow,
+              pytest.mark.xdist_group("cluster_storage"),  # one worker starts the cluster and the full run for both
               pytest.mark.skipif(not can_hide_folders(), reason="needs a private mount namespace (root, unshare)")]
 
 

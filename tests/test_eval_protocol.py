@@ -235,7 +235,7 @@ def test_the_estimate_counts_a_learners_checkpoints_and_no_fixed_policys(monkeyp
     n_after = len(protocol.checkpoints(episodes))
     assert after["ppo"] > before["ppo"] and after["expert"] == before["expert"]
     # two seeds, EVAL_EPISODES greedy episodes of the method's measured length per extra checkpoint
-    length = cost.episode_length("cartpole", "ppo")
+    length = cost.episode_length("cartpole", "ppo", episodes=episodes)  # at the plan's budget
     extra = (2 * (n_after - n_before) * protocol.EVAL_EPISODES * length
              / cost.rate("checkpoint", protocol.EVAL_EPISODES, "cartpole"))
     assert after["ppo"] - before["ppo"] == pytest.approx(extra)

@@ -2,6 +2,7 @@
 estimate against a run's clocks. No training: plans, hand-made cases and a hand-made run folder."""
 
 import json
+import os
 
 import pandas as pd
 import pytest
@@ -208,3 +209,41 @@ def test_calibrate_times_every_kind_and_the_estimate_uses_it(tmp_path, monkeypat
     source = rates.load(tmp_path, tmp_path / "no-published")
     assert source.calibrated and source.source.startswith("calibrated on this machine")
     assert source.rate("ppo", 2) == pytest.approx(result["rates"]["ppo"]["2"])
+
+
+def test_a_runs_cache_dir_holds_the_calibration_its_dry_run_uses(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from suites.execution.provenance import cpu_model
+
+    cache = tmp_path / "elsewhere"
+    rates.write_cache(cache, {"rates": {"ppo": {"1": 50.0, "5": 100.0}}, "fit": {"bc": 0.002},
+                              "cpu_model": cpu_model(), "at": "the test's"})
+
+    def dry_run(*extra):
+        out = subprocess.run([sys.executable, "-m", "suites", "run", "normal", "--dry-run", "--num-cpus", "2", *extra],
+                             cwd=tmp_path, env={**os.environ,
+                                                "PYTHONPATH": str(Path(__file__).resolve().parent.parent)},
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        return out.stdout.splitlines()[-1]
+
+    assert dry_run("--cache-dir", str(cache)).startswith("rates: calibrated on this machine (the test's")
+    assert not dry_run().startswith("rates: calibrated")  # the default folder (results/cache here) has none
+
+
+def test_an_episode_length_comes_from_the_nearest_measured_budget():
+    """A learner's episodes lengthen as it learns: a 1000-episode plan takes the 1000-episode run's
+    mean length, not a pool weighted toward whichever run had more episodes."""
+    timings = pd.DataFrame({"task": ["cartpole"] * 3, "setting": ["cartpole"] * 3, "method": ["ppo"] * 3,
+                            "episodes": [100, 1000, 1000], "seeds": [5, 5, 5], "mean_length": [50.0, 300.0, 500.0]})
+    at = rates.budget_lengths(timings)
+    assert at[("cartpole", "ppo")] == {100: 50.0, 1000: pytest.approx(400.0)}
+    source = rates.Rates("t", True, points={}, gain={}, lengths=rates.measured_lengths(timings), lengths_at=at)
+    assert source.length("cartpole", "cartpole", "ppo", 1000) == pytest.approx(400.0)
+    assert source.length("cartpole", "cartpole", "ppo", 12) == 50.0
+    assert source.length("cartpole", "cartpole", "ppo", 300) == 50.0  # 3x from 100, 3.3x from 1000
+    assert source.length("cartpole", "cartpole", "ppo") == pytest.approx((50 * 500 + 300 * 5000 + 500 * 5000) / 10500)
+    assert source.length("catcher", "catcher", "ppo", 300) is None

@@ -74,8 +74,10 @@ def build_demos(task: Task, physics: dict, out_dir: Path, n_pairs: int | None = 
         policy = NoisyExpert(policy, task.n_actions, epsilon, seed)
     demos = collect(policy, make_env(task, physics), n_pairs, seed, {**expect, "expert_info": expert_meta})
     demo_files.save(demos, path)
+    ret = demos.meta["expert_return_mean"]  # None when no episode ended within the pairs
     log(f"demonstrations: {n_pairs} pairs from the {expert} expert" + (f" (epsilon {epsilon})" if epsilon else "")
-        + f" in {physics}, seed {seed} (expert return {demos.meta['expert_return_mean']}) -> {path.name}")
+        + (f" in {physics}" if physics else " in the task's own dynamics") + f", seed {seed} ("
+        + (f"expert return {ret}" if ret is not None else "no episode ended within them") + f") -> {path.name}")
     return path
 
 

@@ -26,8 +26,10 @@ def rate(kind: str, seeds: int, task: str | None = None, source: measured.Rates 
 
 
 def episode_length(task_name: str, method: str, setting: str | None = None,
-                   source: measured.Rates | None = None, tasks: dict | None = None) -> float:
-    length = (source or measured.current()).length(setting or task_name, task_name, method)
+                   source: measured.Rates | None = None, tasks: dict | None = None,
+                   episodes: int | None = None) -> float:
+    """Mean steps of an episode of ``method`` in ``episodes`` episodes per seed (the nearest measured budget)."""
+    length = (source or measured.current()).length(setting or task_name, task_name, method, episodes)
     return float(length) if length is not None else (tasks or load_tasks())[task_name].max_episode_steps / 2
 
 
@@ -39,7 +41,7 @@ def estimate_seconds(group, source: measured.Rates | None = None, tasks: dict | 
     n = len(group)
     kind = measured.kind(t.method)
     episodes = t.episodes if t.method.trains else t.method.eval_episodes
-    length = episode_length(t.setting.task, t.method.name, t.setting.name, source, tasks)
+    length = episode_length(t.setting.task, t.method.name, t.setting.name, source, tasks, episodes)
     seconds = n * episodes * length / source.rate(kind, n, t.setting.task)
     if t.method.trains:  # each seed's checkpoints run on their own EVAL_EPISODES-row environment
         seconds += (n * len(checkpoints(episodes)) * EVAL_EPISODES * length
@@ -48,7 +50,8 @@ def estimate_seconds(group, source: measured.Rates | None = None, tasks: dict | 
     if fit and t.method.needs_demos:  # BC trains on the demonstrations before its evaluation episodes
         seconds += n * fit * (t.setting.demo_pairs or (tasks or load_tasks())[t.setting.task].demo_pairs)
     if t.method.pretrain_episodes:
-        seconds += (n * t.method.pretrain_episodes * episode_length(t.setting.task, "ppo", source=source, tasks=tasks)
+        seconds += (n * t.method.pretrain_episodes * episode_length(t.setting.task, "ppo", source=source, tasks=tasks,
+                                                                     episodes=t.method.pretrain_episodes)
                     / source.rate("ppo", n, t.setting.task))
     if t.setting.noise:
         noise = source.points.get("noise")

@@ -28,7 +28,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from suites.definition.registry import CONFIG_DIR
 from suites.store import phases
@@ -81,6 +80,8 @@ def block_timings(run_dir: Path) -> pd.DataFrame:
 
     A block's clock is the learner's (``EpisodeRecord.wall_time``): it leaves out the worker's
     set-up before the learner starts, which the run's start-up (:meth:`Rates.overhead`) absorbs."""
+    import pandas as pd  # in the functions that make frames: the command line's start-up stays without it
+
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
     records = read_records(run_dir)
@@ -154,6 +155,9 @@ class Rates:
     fit: dict[str, float] = field(default_factory=dict)  # learner -> seconds per demonstration pair and seed
     lengths: dict[tuple[str, str], float] = field(default_factory=dict)  # (setting or task, method) -> steps
     start_up: float = 0.0  # seconds of a run outside its blocks (Ray, artifacts, workers)
+    # (setting or task, method) -> {episodes per seed: mean length}: a learner's episodes grow as it learns,
+    # so a run of 100 episodes says little about one of 1000
+    lengths_at: dict[tuple[str, str], dict[int, float]] = field(default_factory=dict)
 
     def rate(self, name: str, seeds: int, task: str | None = None) -> float:
         """Env steps/s of a block of ``seeds`` seeds of this kind on one core, in ``task`` where a run
@@ -166,8 +170,15 @@ class Rates:
                 return _along(self.points[key], seeds, self.gain.get(plain) or self.gain.get(_base(plain)) or {})
         raise KeyError(f"no rate for {name!r}")
 
-    def length(self, setting: str, task: str, method: str) -> float | None:
-        return self.lengths.get((setting, method), self.lengths.get((task, method)))
+    def length(self, setting: str, task: str, method: str, episodes: int | None = None) -> float | None:
+        """Mean episode length; with ``episodes``, that of the measured budget nearest to it (by ratio)."""
+        for key in ((setting, method), (task, method)):
+            if episodes and self.lengths_at.get(key):
+                budgets = self.lengths_at[key]
+                return budgets[min(budgets, key=lambda e: (abs(math.log(e / episodes)), -e))]
+            if key in self.lengths:
+                return self.lengths[key]
+        return None
 
 
 def _along(points: dict[int, float], seeds: int, gain: dict[int, float]) -> float:
@@ -200,6 +211,8 @@ def fallback_lengths() -> dict[tuple[str, str], float]:
 
 
 def published_timings(root: Path = PUBLISHED) -> pd.DataFrame:
+    import pandas as pd
+
     files = sorted(Path(root).glob(f"*/{TIMINGS_FILE}"))
     frames = [pd.read_csv(f).assign(run=f.parent.name) for f in files]
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=[*TIMING_COLUMNS, "run"])
@@ -233,6 +246,22 @@ def measured_lengths(timings: pd.DataFrame) -> dict[tuple[str, str], float]:
     for col in ("task", "setting"):
         sums = t.groupby([col, "method"])[["steps", "n"]].sum()
         out.update({key: float(r.steps / r.n) for key, r in sums.iterrows() if r.n > 0})
+    return out
+
+
+def budget_lengths(timings: pd.DataFrame) -> dict[tuple[str, str], dict[int, float]]:
+    """Mean episode length by (setting, method) and by (task, method), per measured budget (episodes
+    per seed), weighted by episodes where several runs measured the same budget."""
+    out: dict[tuple[str, str], dict[int, float]] = {}
+    if timings.empty:
+        return out
+    t = timings.assign(steps=timings["mean_length"] * timings["episodes"] * timings["seeds"],
+                       n=timings["episodes"] * timings["seeds"])
+    for col in ("task", "setting"):
+        sums = t.groupby([col, "method", "episodes"])[["steps", "n"]].sum()
+        for (key, method, episodes), r in sums.iterrows():
+            if r.n > 0:
+                out.setdefault((key, method), {})[int(episodes)] = float(r.steps / r.n)
     return out
 
 
@@ -299,12 +328,13 @@ def load(cache_dir: Path | None = None, published: Path = PUBLISHED, cpu_model: 
         note = (f", scaled to in-run speed by the published {', '.join(sorted(set(same['run'])))}" if scale
                 else " (no published run on this CPU model: short timings, a full run may be slower)")
         return Rates(f"calibrated on this machine ({cache.get('at', '?')}, `suites calibrate`){note}", True,
-                     scaled, points, {**table_fit, **cache.get("fit", {})}, lengths, start_up(timings))
+                     scaled, points, {**table_fit, **cache.get("fit", {})}, lengths, start_up(timings),
+                     budget_lengths(timings))
     if measured:
         cpus = sorted(set(timings["cpu_model"].astype(str)))
         other = "" if here in cpus else f"; not this machine's CPU ({here}): run `python -m suites calibrate`"
         return Rates(f"measured in the published {runs} on {', '.join(cpus)}{other}", here in cpus,
-                     {**table, **measured}, table, table_fit, lengths, start_up(timings))
+                     {**table, **measured}, table, table_fit, lengths, start_up(timings), budget_lengths(timings))
     return Rates("UNCALIBRATED: suites/config/costs.toml, rates of another machine type; run `python -m suites "
                  "calibrate` for this machine's", False, table, table, table_fit, lengths, 0.0)
 
@@ -322,7 +352,23 @@ def in_run_scale(calibrated: dict[str, dict[int, float]], in_run: dict[str, dict
     return out
 
 
-@lru_cache(maxsize=4)
+_CACHE_DIR: Path | None = None  # the process's --cache-dir, where the command line was given one
+
+
+def use_cache(cache_dir: str | Path | None) -> None:
+    """Read this process's rates from ``cache_dir`` (a run's ``--cache-dir``): the dry-run, the block
+    sizes and the ETA then use the calibration stored there, not the default folder's."""
+    global _CACHE_DIR
+    _CACHE_DIR = Path(cache_dir) if cache_dir is not None else None
+
+
 def current(cache_dir: str | None = None) -> Rates:
-    """:func:`load`, once per process and cache folder."""
-    return load(Path(cache_dir) if cache_dir is not None else None)
+    """:func:`load` from ``cache_dir``, else the folder :func:`use_cache` set, else the default; once
+    per process and folder."""
+    folder = cache_dir if cache_dir is not None else _CACHE_DIR
+    return _loaded(Path(folder) if folder is not None else None)
+
+
+@lru_cache(maxsize=4)
+def _loaded(folder: Path | None) -> Rates:
+    return load(folder)

@@ -336,7 +336,7 @@ class _Progress:
     def heartbeat(self) -> None:
         now = time.time()
         if now - self.last_line > 60:
-            self.log(f"      ... {self.done}/{self.total} trials finished, elapsed {_clock(now - self.start)}, "
+            self.log(f"      ... {self.done}/{self.total} blocks finished, elapsed {_clock(now - self.start)}, "
                      f"ETA {_clock(self.eta(now))}")
             self.last_line = now
 

@@ -28,7 +28,6 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from baselines.expert import evaluate
 from baselines.mlp import set_torch_threads
@@ -329,6 +328,8 @@ def worker_info() -> dict:
 def _seed_frame(spec: dict, seed: int, rows: list[dict], env: str) -> pd.DataFrame:
     """One seed's rows with the run's keys and the setting columns (``runs.SETTING_COLUMNS``; a
     noise row keeps its own Phi)."""
+    import pandas as pd  # here: the runner imports this module for block names, the CLI starts without pandas
+
     own = runs.setting_columns(spec["setting"], env)
     frame = pd.DataFrame([{**own, **row} for row in rows])
     frame.insert(0, "seed", seed)
@@ -420,6 +421,8 @@ def _run_block(spec: dict, outbox, scratch: Path) -> dict:
                 outbox.send(channel.error_message(tid, text))
         raise
     # the progress line's numbers: training rows (a fixed policy: its evaluations), no checkpoint or noise rows
+    import pandas as pd
+
     own = pd.concat([f[(f["setting"] == spec["setting"]["name"]) & (f["after_episode"] == 0)]
                      for f in written.values()])
     return {

@@ -16,8 +16,6 @@ setting) and returns only that setting's rows of the kind.
 
 from __future__ import annotations
 
-import pandas as pd
-
 from suites.definition.registry import noise_names
 
 
@@ -29,6 +27,8 @@ def is_checkpoint(evals: pd.DataFrame) -> pd.Series:
     """Which evaluation rows are a learner's greedy checkpoints (``after_episode`` >= 1); rows from
     before the column existed (absent, or NaN after concatenation with newer runs) are not."""
     if "after_episode" not in evals:
+        import pandas as pd  # only here: the frames come from the caller, and the CLI starts without pandas
+
         return pd.Series(False, index=evals.index)
     return evals["after_episode"].fillna(0) >= 1
 

@@ -20,7 +20,6 @@ import os
 import tempfile
 from pathlib import Path
 
-import pandas as pd
 
 # the conditions an episode ran in, as numbers (NaN where they do not apply), so that
 # ``groupby("noise_phi")`` needs no parsing of setting names: the sparse-reward period T (NaN: dense
@@ -166,6 +165,8 @@ def finished_trials(run_dir: Path) -> set[str]:
 
 def combine(run_dir: Path) -> pd.DataFrame:
     """Gather the trial files into records.parquet and records.csv (sorted, so the order is stable)."""
+    import pandas as pd  # here, not at the top: the command line's start-up stays without pandas
+
     files = sorted((run_dir / "trials").glob("*.parquet"))
     if not files:
         frame = pd.DataFrame(columns=COLUMNS)
@@ -208,6 +209,8 @@ def with_setting_columns(frame: pd.DataFrame, manifest: dict | None) -> pd.DataF
             values[setting["name"]] = own
             for phi in setting.get("noise", []):
                 values[noise_setting_name(setting["name"], phi)] = {**own, "noise_phi": float(phi)}
+    import pandas as pd
+
     filled = pd.DataFrame([values.get(name, {}) for name in frame["setting"]], index=frame.index,
                           columns=SETTING_COLUMNS, dtype=float)
     return frame.assign(**{c: filled[c] for c in missing})
@@ -225,6 +228,8 @@ def with_after_episode(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def read_records(run_dir: Path) -> pd.DataFrame:
+    import pandas as pd
+
     path = run_dir / "records.parquet"
     if not path.exists():
         raise RunDirError(f"{run_dir}: no records.parquet (not a finished run folder)")

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pandas as pd
-
 PUBLISHED = Path(__file__).resolve().parents[3] / "results" / "published"
 SUITES = ("normal", "sparse_reward", "generalization", "noise")
 
@@ -41,6 +39,8 @@ def _by_suite(table: pd.DataFrame, source: str) -> dict[str, pd.DataFrame]:
 
 def read_tables(paths: list[Path]) -> dict[str, pd.DataFrame]:
     """``{"<suite> (<run>)": per-seed rows}`` of each CSV in ``paths``."""
+    import pandas as pd  # here: the command line imports this module for PerSeedError alone
+
     out = {}
     for path in paths:
         try:
