@@ -278,7 +278,6 @@ def cmd_list(target: str | None = None) -> int:
 
 def cmd_run(args) -> int:
     from suites.definition.registry import extended, suite_named
-
     from suites.execution import rates
 
     suite = suite_named(args.suite)

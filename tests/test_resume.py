@@ -85,10 +85,13 @@ def test_ctrl_c_is_an_interruption_and_resume_goes_on(uninterrupted, tmp_path):
     """SIGINT to the run's process group, as a terminal's Ctrl-C sends it: one line, exit 130, the
     manifest says interrupted (no failed trials), and --resume ends with an uninterrupted run's records."""
     run_dir = tmp_path / "stopped"
-    proc = start(*ARGS, "--out", str(run_dir))
+    # on one CPU the blocks run one after another, so at the first seed's records most of the run is
+    # still to come (on two, the short blocks behind the first could all end before the signal did)
+    one_cpu = [*ARGS[:ARGS.index("--num-cpus")], "--num-cpus", "1", "--no-report"]
+    proc = start(*one_cpu, "--out", str(run_dir))
     try:
         deadline = time.time() + 300
-        while time.time() < deadline and len(list((run_dir / "trials").glob("*.parquet"))) < 2:
+        while time.time() < deadline and not list((run_dir / "trials").glob("*.parquet")):
             time.sleep(0.05)
         os.killpg(proc.pid, signal.SIGINT)
         out, _ = proc.communicate(timeout=120)
@@ -101,7 +104,7 @@ def test_ctrl_c_is_an_interruption_and_resume_goes_on(uninterrupted, tmp_path):
     assert match and match.group(2) == str(run_dir), out
     assert "Traceback" not in out and "failed" not in out and "KeyboardInterrupt" not in out, out
     finished = sorted(p.stem for p in (run_dir / "trials").glob("*.parquet"))
-    assert int(match.group(1)) == len(finished) >= 2
+    assert TRIALS > int(match.group(1)) == len(finished) >= 1
     assert not list((run_dir / "trials").glob("*.error"))
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["status"] == "interrupted" and "failed_trials" not in manifest

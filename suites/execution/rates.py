@@ -26,12 +26,16 @@ import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from suites.definition.registry import CONFIG_DIR
 from suites.store import phases
 from suites.store.runs import read_manifest, read_records
+
+if TYPE_CHECKING:  # annotations only: pandas is imported where frames are made
+    import pandas as pd
 
 COSTS_FILE = CONFIG_DIR / "costs.toml"
 PUBLISHED = Path(__file__).resolve().parents[2] / "results" / "published"

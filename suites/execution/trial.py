@@ -26,6 +26,7 @@ import time
 import traceback
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -47,6 +48,9 @@ from suites.store import demos as demo_files
 from suites.store import policies, runs
 from suites.store.knowledge import load_knowledge
 from suites.store.runs import artifact_path, trial_id
+
+if TYPE_CHECKING:  # annotations only: pandas is imported where frames are made
+    import pandas as pd
 
 # Environment seeds. Training resets seed s's environment with s, the demonstrations were collected
 # from seed 0 (suites.execution.artifacts.DEMO_SEED), and every evaluation has seeds of its own:

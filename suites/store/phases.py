@@ -16,7 +16,12 @@ setting) and returns only that setting's rows of the kind.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from suites.definition.registry import noise_names
+
+if TYPE_CHECKING:  # annotations only: pandas is imported where frames are made
+    import pandas as pd
 
 
 def training_rows(records: pd.DataFrame, setting: str) -> pd.DataFrame:

@@ -19,7 +19,10 @@ import math
 import os
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+if TYPE_CHECKING:  # annotations only: pandas is imported where frames are made
+    import pandas as pd
 
 # the conditions an episode ran in, as numbers (NaN where they do not apply), so that
 # ``groupby("noise_phi")`` needs no parsing of setting names: the sparse-reward period T (NaN: dense

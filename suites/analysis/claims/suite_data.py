@@ -9,6 +9,10 @@ suite's metrics stand alone.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: pandas is imported where frames are made
+    import pandas as pd
 
 PUBLISHED = Path(__file__).resolve().parents[3] / "results" / "published"
 SUITES = ("normal", "sparse_reward", "generalization", "noise")
