@@ -240,32 +240,29 @@ def measured_points(timings: pd.DataFrame) -> dict[str, dict[int, float]]:
     return out
 
 
-def measured_lengths(timings: pd.DataFrame) -> dict[tuple[str, str], float]:
-    """Mean episode length by (setting, method) and by (task, method), weighted by episodes."""
-    out = {}
+def _mean_lengths(timings: pd.DataFrame, *by: str) -> dict[tuple, float]:
+    """Mean episode length, weighted by episodes, keyed (setting or task, method, *by)."""
     if timings.empty:
-        return out
+        return {}
     t = timings.assign(steps=timings["mean_length"] * timings["episodes"] * timings["seeds"],
                        n=timings["episodes"] * timings["seeds"])
+    out = {}
     for col in ("task", "setting"):
-        sums = t.groupby([col, "method"])[["steps", "n"]].sum()
+        sums = t.groupby([col, "method", *by])[["steps", "n"]].sum()
         out.update({key: float(r.steps / r.n) for key, r in sums.iterrows() if r.n > 0})
     return out
 
 
+def measured_lengths(timings: pd.DataFrame) -> dict[tuple[str, str], float]:
+    """Mean episode length by (setting, method) and by (task, method), weighted by episodes."""
+    return _mean_lengths(timings)
+
+
 def budget_lengths(timings: pd.DataFrame) -> dict[tuple[str, str], dict[int, float]]:
-    """Mean episode length by (setting, method) and by (task, method), per measured budget (episodes
-    per seed), weighted by episodes where several runs measured the same budget."""
+    """:func:`measured_lengths` per measured budget (episodes per seed): ``{key: {episodes: length}}``."""
     out: dict[tuple[str, str], dict[int, float]] = {}
-    if timings.empty:
-        return out
-    t = timings.assign(steps=timings["mean_length"] * timings["episodes"] * timings["seeds"],
-                       n=timings["episodes"] * timings["seeds"])
-    for col in ("task", "setting"):
-        sums = t.groupby([col, "method", "episodes"])[["steps", "n"]].sum()
-        for (key, method, episodes), r in sums.iterrows():
-            if r.n > 0:
-                out.setdefault((key, method), {})[int(episodes)] = float(r.steps / r.n)
+    for (key, method, episodes), length in _mean_lengths(timings, "episodes").items():
+        out.setdefault((key, method), {})[int(episodes)] = length
     return out
 
 
