@@ -107,9 +107,10 @@ def test_rates_interpolate_and_extrapolate_with_the_batching_gain():
     assert source.rate("dqfd", 10, task="catcher") == pytest.approx(600.0)
 
 
-def fake_run(path, cpu="Test CPU 1"):
+def fake_run(path, cpu="Test CPU 1", set_up=(0.5, 2.0), run_wall=20.0):
     """A finished run of two blocks, seeds 0-1 of cartpole/ppo and seed 0 of cartpole/expert, with
-    clocks chosen by hand."""
+    clocks chosen by hand; ``set_up``: each block's seconds before its learner's clock (None: a run
+    from before the workers measured it)."""
     rows = []
     for seed in (0, 1):
         for e, (steps, wall) in enumerate([(100, 1.0), (250, 3.0), (400, 4.0 + seed)], start=1):
@@ -134,7 +135,10 @@ def fake_run(path, cpu="Test CPU 1"):
               for s in (0, 1)}
     trials["cartpole__expert__seed0"] = {"block": "cartpole__expert__seeds0", "setting": setting, "method": expert,
                                          "seed": 0, "episodes": 2, "worker": {"cpu_model": cpu}}
-    manifest = {"run_format": runs.RUN_FORMAT, "status": "finished", "wall_time_s": 20.0,
+    if set_up is not None:
+        for entry in trials.values():
+            entry["worker"]["set_up_s"] = set_up[entry["method"]["name"] == "expert"]
+    manifest = {"run_format": runs.RUN_FORMAT, "status": "finished", "wall_time_s": run_wall,
                 "command": ["suites", "run", "normal", "--num-cpus", "2"],
                 "machine": {"cpu_model": cpu, "cpus": 8}, "plan": {"suite": "normal", "seeds": 2}, "trials": trials}
     (path / "manifest.json").write_text(json.dumps(manifest))
@@ -144,10 +148,13 @@ def fake_run(path, cpu="Test CPU 1"):
 def test_block_timings_read_a_runs_clocks(tmp_path):
     t = rates.block_timings(fake_run(tmp_path / "run")).set_index("block")
     ppo, expert = t.loc["cartpole__ppo__seeds0-1"], t.loc["cartpole__expert__seeds0"]
-    assert (ppo.seeds, ppo.kind, ppo.env_steps, ppo.seconds) == (2, "ppo", 800, 5.0)  # seed 1 ends last
+    # seed 1 ends last, at 5 s on the learner's clock, after 0.5 s of set-up
+    assert (ppo.seeds, ppo.kind, ppo.env_steps, ppo.seconds, ppo.set_up_seconds) == (2, "ppo", 800, 5.5, 0.5)
     assert ppo.checkpoint_seconds == pytest.approx(1.0) and ppo.checkpoint_steps == 200
     assert ppo.learn_seconds == pytest.approx(4.0) and ppo.mean_length == pytest.approx(400 / 3)
-    assert (expert.seeds, expert.kind, expert.env_steps, expert.seconds) == (1, "eval", 1000, 1.0)
+    assert (expert.seeds, expert.kind, expert.env_steps, expert.seconds) == (1, "eval", 1000, 3.0)
+    older = rates.block_timings(fake_run(tmp_path / "older", set_up=None)).set_index("block")
+    assert older.loc["cartpole__ppo__seeds0-1", "seconds"] == 5.0 and older["set_up_seconds"].isna().all()
     assert (ppo.run_cpus, ppo.run_seconds, ppo.cpu_model) == (2, 20.0, "Test CPU 1")
 
 
@@ -160,8 +167,17 @@ def test_rates_come_from_calibration_then_published_timings_then_the_table(tmp_p
     assert from_run.points["ppo"] == {2: pytest.approx(800 / 4.0)} and from_run.points["eval"] == {1: 1000.0}
     assert from_run.points["checkpoint"] == {10: pytest.approx(200.0)}
     assert from_run.length("cartpole", "cartpole", "ppo") == pytest.approx(400 / 3)
-    # its wall time less its blocks scheduled on its 2 CPUs (5 s and 1 s): the start-up
-    assert from_run.start_up == pytest.approx(15.0)
+    # its wall time less its blocks scheduled on its 2 CPUs (5.5 s and 3 s): the start-up
+    assert from_run.start_up == pytest.approx(14.5)
+    # a run whose blocks do not carry their set-up has it in its gap (40 - 5): one that does is preferred
+    older = tmp_path / "older"
+    (older / "normal-old").mkdir(parents=True)
+    rates.block_timings(fake_run(tmp_path / "old", set_up=None, run_wall=40.0)).to_csv(
+        older / "normal-old" / "timings.csv", index=False)
+    assert rates.load(tmp_path / "no-cache", older, cpu_model="Test CPU 1").start_up == pytest.approx(35.0)
+    (older / "normal-2").mkdir()
+    (older / "normal-2" / "timings.csv").write_bytes((published / "normal-2" / "timings.csv").read_bytes())
+    assert rates.load(tmp_path / "no-cache", older, cpu_model="Test CPU 1").start_up == pytest.approx(14.5)
     elsewhere = rates.load(tmp_path / "no-cache", published, cpu_model="Other CPU")
     assert not elsewhere.calibrated and "not this machine's CPU" in elsewhere.source
 
@@ -186,11 +202,12 @@ def test_the_estimate_against_a_finished_runs_clocks(tmp_path):
     text = estimate_vs_measured(fake_run(tmp_path / "run"), source)
     lines = text.splitlines()
     assert lines[0].startswith("run: 2 blocks on 2 CPUs; rates hand-made")
-    # the plan's evaluation episodes (not the fake run's 2) x 500 steps at 1000 steps/s, against 1 s measured
+    # the plan's evaluation episodes (not the fake run's 2) x 500 steps at 1000 steps/s, against 3 s
+    # measured (1 s on the learner's clock after 2 s of set-up)
     episodes = next(t.method.eval_episodes for t in plan(load_suite("normal"), seeds=2).trials
                     if t.method.name == "expert")
     expert = next(line.split() for line in lines if line.strip().startswith("cartpole__expert__seeds0"))
-    assert expert[2:] == ["0:01", f"{episodes * 500 / 1000:.2f}"]
+    assert expert[2:] == ["0:03", f"{episodes * 500 / 1000 / 3:.2f}"]
     assert lines[-1].startswith("wall: measured 0:20; expected ")
 
 

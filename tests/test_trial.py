@@ -1,5 +1,7 @@
 """A trial run directly (no Ray): records, determinism, failure files."""
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -62,6 +64,9 @@ def test_trial_writes_tidy_records(prepared, method):
         assert (frame["knowledge_share"] == 0.0).all() and (frame["phase"] == "train").all()
     # normal reward: what the agent saw is the task's reward
     assert (frame["true_return"] == frame["agent_return"]).all()
+    # the worker's info: the seconds before the learner's clock started, which the estimate adds to it
+    info = json.loads(seed_file(prepared[0], spec).with_suffix(".json").read_text())
+    assert info["block"] == spec["trial_id"] and info["set_up_s"] > 0
 
 
 def test_same_seed_gives_identical_records(prepared, tmp_path):

@@ -76,14 +76,16 @@ def run_cpus(manifest: dict) -> int:
 
 def block_timings(run_dir: Path) -> pd.DataFrame:
     """One row per block of a finished run: what it ran (block, setting, task, method, learner, kind,
-    seeds = S, episodes per seed) and what that took on its own clock: ``env_steps`` of training (a
-    fixed policy: of its evaluation episodes), ``seconds`` (from the block's start to its last row),
-    of which ``checkpoint_seconds`` (greedy checkpoints, ``checkpoint_steps``) and ``noise_seconds``;
+    seeds = S, episodes per seed) and what that took: ``env_steps`` of training (a fixed policy: of its
+    evaluation episodes), ``seconds`` (from the block's start in its worker to its last row), of which
+    ``set_up_seconds`` (before the learner's clock starts: BC's fit, PPO-finetune's pre-training,
+    loading), ``checkpoint_seconds`` (greedy checkpoints, ``checkpoint_steps``) and ``noise_seconds``;
     ``learn_seconds`` is the rest. The run's CPUs and wall time (``run_cpus``, ``run_seconds``) and the
     ``cpu_model`` repeat on every row, so the file is whole on its own.
 
-    A block's clock is the learner's (``EpisodeRecord.wall_time``): it leaves out the worker's
-    set-up before the learner starts, which the run's start-up (:meth:`Rates.overhead`) absorbs."""
+    The learner's clock is ``EpisodeRecord.wall_time``; the set-up comes from the worker's info. A
+    run from before the worker measured it has ``set_up_seconds`` NaN and ``seconds`` on the learner's
+    clock alone: its set-up is then in the run's start-up (:func:`start_up`)."""
     import pandas as pd  # in the functions that make frames: the command line's start-up stays without it
 
     run_dir = Path(run_dir)
@@ -115,14 +117,16 @@ def block_timings(run_dir: Path) -> pd.DataFrame:
         ends = train.groupby("seed")["wall_time"].max() if trains else own.groupby("seed")["wall_time"].max()
         noise_s = float(sum(max(float(rows["wall_time"].max()) - float(ends.get(seed, 0.0)), 0.0)
                             for seed, rows in noise.groupby("seed")))
-        seconds = float(pd.concat([own["wall_time"], noise["wall_time"]]).max())
+        clock = float(pd.concat([own["wall_time"], noise["wall_time"]]).max())
+        set_up = max((float((e.get("worker") or {}).get("set_up_s", math.nan)) for e in entries), default=math.nan)
         rows.append({
             "block": block, "setting": setting["name"], "task": setting["task"], "method": method["name"],
             "learner": method["learner"], "kind": kind(method), "seeds": len(seeds),
             "episodes": int(first.get("episodes") or (method.get("eval_episodes") if not trains else 0)),
-            "env_steps": steps, "seconds": seconds, "checkpoint_steps": int(checks["length"].sum()),
+            "env_steps": steps, "seconds": clock + (0.0 if math.isnan(set_up) else set_up),
+            "checkpoint_steps": int(checks["length"].sum()),
             "checkpoint_seconds": check_s, "noise_steps": int(noise["length"].sum()), "noise_seconds": noise_s,
-            "learn_seconds": max(seconds - check_s - noise_s, 1e-9),
+            "learn_seconds": max(clock - check_s - noise_s, 1e-9), "set_up_seconds": set_up,
             "mean_length": float(train["length"].mean() if trains else own["length"].mean()),
             "cpu_model": (first.get("worker") or {}).get("cpu_model") or machine.get("cpu_model", ""),
             "run_cpus": run_cpus(manifest), "run_seconds": float(manifest.get("wall_time_s") or math.nan),
@@ -132,7 +136,7 @@ def block_timings(run_dir: Path) -> pd.DataFrame:
 
 TIMING_COLUMNS = ["block", "setting", "task", "method", "learner", "kind", "seeds", "episodes", "env_steps",
                   "seconds", "checkpoint_steps", "checkpoint_seconds", "noise_steps", "noise_seconds",
-                  "learn_seconds", "mean_length", "cpu_model", "run_cpus", "run_seconds"]
+                  "learn_seconds", "set_up_seconds", "mean_length", "cpu_model", "run_cpus", "run_seconds"]
 
 
 def _checkpoint_seconds(train: pd.DataFrame, checks: pd.DataFrame) -> float:
@@ -268,9 +272,12 @@ def budget_lengths(timings: pd.DataFrame) -> dict[tuple[str, str], dict[int, flo
 
 def start_up(timings: pd.DataFrame) -> float:
     """A run's seconds outside its blocks: its wall time minus its blocks' seconds list-scheduled on its
-    CPUs (the median over published runs; 0 when none says)."""
+    CPUs (the median over published runs; 0 when none says). Runs whose blocks carry their set-up
+    are preferred: in an older run's gap sit its blocks' set-ups too (BC's fits, for one)."""
     from suites.execution.schedule import simulate
 
+    if "run" in timings and "set_up_seconds" in timings and timings["set_up_seconds"].notna().any():
+        timings = timings[timings.groupby("run")["set_up_seconds"].transform(lambda s: s.notna().all())]
     gaps = []
     for _, rows in timings.groupby("run") if "run" in timings else []:
         wall = float(rows["run_seconds"].iloc[0])

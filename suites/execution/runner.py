@@ -35,7 +35,12 @@ from suites.store.runs import trial_id
 DEFAULT_ROOT = Path("results") / "runs"
 DEFAULT_CACHE = Path("results") / "cache"  # artifacts reused across runs (PPO-finetune's pre-training)
 MAX_BLOCK = 10  # seeds per block by default: throughput per core grows little beyond (benchmarks/)
-SMOKE_DQFD_PRETRAIN = 200  # pre-training updates of DQfD in a smoke run (the real default: 2000)
+# A smoke run (`--smoke`) caps what its trials spend outside the episodes (every code path still
+# runs): DQfD's pre-training (default 2000 updates) and BC's fit (up to 300 epochs; 20-30 s a seed
+# on 2000 pairs, before the learner's clock starts). DQfD also gets fewer episodes than the
+# others: at one update per env step its 12 were the smoke's longest blocks (Catcher: 12,000 updates).
+SMOKE_CAPS = {"dqfd": {"pretrain_steps": 200}, "bc": {"max_epochs": 25}}
+SMOKE_DQFD_EPISODES = 4
 
 
 LIMITS = {"seeds": "a seed's environment seeds stay apart from every other seed's below it",
@@ -193,13 +198,14 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
             params = {**load_hyperparams(method.learner).get(setting.task, {}), **method.params}
             if smoke and method.learner in ("ppo", "ppo_finetune"):
                 params.update(suite.smoke_params)
-            if smoke and method.learner == "dqfd":
-                params["pretrain_steps"] = min(params.get("pretrain_steps", SMOKE_DQFD_PRETRAIN), SMOKE_DQFD_PRETRAIN)
+            for key, cap in (SMOKE_CAPS.get(method.learner, {}) if smoke else {}).items():
+                params[key] = min(params.get(key, cap), cap)
             if smoke:
                 method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget),
                                              pretrain_episodes=min(method.pretrain_episodes, budget))
+            own = min(budget, SMOKE_DQFD_EPISODES) if smoke and not episodes and method.learner == "dqfd" else budget
             for seed in range(n_seeds):
-                trials.append(PlannedTrial(setting, method, seed, budget, params))
+                trials.append(PlannedTrial(setting, method, seed, own, params))
     trials.sort(key=lambda t: not t.method.trains)
     return Plan(suite, tuple(range(n_seeds)), smoke, tuple(trials), episodes)
 

@@ -349,13 +349,14 @@ def run_trial(spec: dict, outbox=None, shipped: dict[str, bytes] | None = None, 
     traceback for every unfinished seed and raise. ``shipped``: the artifacts as bytes (from the object
     store), read from copies in a scratch folder instead of the spec's paths; ``shared_cache``: the
     spec's cache folder is this worker's to use (it runs on the driver's node)."""
+    began = time.perf_counter()  # the block's set-up (the artifacts' copies, the learner's making) starts here
     set_torch_threads()
     outbox = outbox or channel.RunFolder(spec["run_dir"], spec["cache_dir"])
     with tempfile.TemporaryDirectory(prefix="suites-trial-") as scratch:
         scratch = Path(scratch)
         if shipped is not None:
             spec = channel.localized(spec, shipped, scratch, shared_cache)
-        return _run_block(spec, outbox, scratch)
+        return _run_block(spec, outbox, scratch, began)
 
 
 def _policy_bytes(scratch: Path, trial: str, spec: dict, seed: int, policy, after_episode: int,
@@ -369,7 +370,7 @@ def _policy_bytes(scratch: Path, trial: str, spec: dict, seed: int, policy, afte
     return data
 
 
-def _run_block(spec: dict, outbox, scratch: Path) -> dict:
+def _run_block(spec: dict, outbox, scratch: Path, began: float) -> dict:
     seeds = spec["seeds"]
     ids = [spec["members"][str(seed)] for seed in seeds]
     info = worker_info()
@@ -377,7 +378,9 @@ def _run_block(spec: dict, outbox, scratch: Path) -> dict:
     if spec.get("calibrate"):
         from suites.execution.calibration import calibrate
 
+        timed = time.perf_counter()
         info["calibration_before"] = calibrate()
+        began += time.perf_counter() - timed  # the gate's timing of the machine is not the block's set-up
     start = time.perf_counter()
     written: dict[int, pd.DataFrame] = {}
     saved: dict[int, bytes | None] = {}
@@ -392,6 +395,9 @@ def _run_block(spec: dict, outbox, scratch: Path) -> dict:
         knowledge = block_knowledge(spec)
         made = lambda name, data: outbox.send(channel.cache_message(name, data))  # noqa: E731
         phase, episodes, records, policy_of = learner_records(spec, task, knowledge, made)
+        # before the learner's clock starts (EpisodeRecord.wall_time): BC's fit, PPO-finetune's
+        # pre-training, loading; the estimate's block is this plus that clock (suites.execution.rates)
+        info["set_up_s"] = round(time.perf_counter() - began, 3)
         learns = phase == "train"
         evaluated = set(protocol.checkpoints(episodes)) if learns else set()
         checkpoint_env = training_env(spec, task, EVAL_EPISODES) if learns else None
