@@ -8,7 +8,7 @@ import pytest
 from suites.analysis.compare import compare_runs
 from suites.definition.registry import load_suite
 from suites.execution.cost import estimate_seconds, rate
-from suites.execution.runner import MAX_BLOCK, blocks, eta_seconds, plan
+from suites.execution.runner import MAX_BLOCK, SMOKE_CAPS, SMOKE_DQFD_EPISODES, blocks, eta_seconds, plan
 from suites.execution.trial import block_id
 from suites.store import runs
 
@@ -39,6 +39,23 @@ def test_block_names():
     assert block_id("cartpole", "ppo", [0, 1, 2, 3, 4]) == "cartpole__ppo__seeds0-4"
     assert block_id("cartpole", "ppo", [3, 7, 8, 9]) == "cartpole__ppo__seeds3,7-9"
     assert block_id("cartpole", "ppo", [2]) == "cartpole__ppo__seeds2"
+
+
+def test_a_smoke_plan_caps_bc_s_fit_and_dqfd_s_updates():
+    """Every setting and method still runs; what a smoke trial spends outside its episodes is capped."""
+    full, smoke = plan(load_suite("normal")), plan(load_suite("normal"), smoke=True)
+    by = {(t.setting.name, t.method.name): t for t in smoke.trials}
+    assert set(by) == {(t.setting.name, t.method.name) for t in full.trials}
+    for (setting, method), t in by.items():
+        if method == "dqfd":
+            assert t.episodes == SMOKE_DQFD_EPISODES and t.params["pretrain_steps"] == SMOKE_CAPS["dqfd"]["pretrain_steps"]
+        else:
+            assert t.episodes == load_suite("normal").smoke_episodes
+        if method == "bc":
+            assert t.params["max_epochs"] == SMOKE_CAPS["bc"]["max_epochs"]
+    assert all("max_epochs" not in t.params and "pretrain_steps" not in t.params for t in full.trials)
+    # episodes asked for are what every learner gets, DQfD too
+    assert {t.episodes for t in plan(load_suite("normal"), episodes=7, smoke=True).trials} == {7}
 
 
 def test_cost_grows_with_seeds_and_uses_the_measured_rates():
