@@ -118,7 +118,8 @@ def block_timings(run_dir: Path) -> pd.DataFrame:
         noise_s = float(sum(max(float(rows["wall_time"].max()) - float(ends.get(seed, 0.0)), 0.0)
                             for seed, rows in noise.groupby("seed")))
         clock = float(pd.concat([own["wall_time"], noise["wall_time"]]).max())
-        set_up = max((float((e.get("worker") or {}).get("set_up_s", math.nan)) for e in entries), default=math.nan)
+        known = [float(e["worker"]["set_up_s"]) for e in entries if "set_up_s" in (e.get("worker") or {})]
+        set_up = max(known) if known else math.nan
         rows.append({
             "block": block, "setting": setting["name"], "task": setting["task"], "method": method["name"],
             "learner": method["learner"], "kind": kind(method), "seeds": len(seeds),
@@ -322,6 +323,7 @@ def load(cache_dir: Path | None = None, published: Path = PUBLISHED, cpu_model: 
     table = _table_points()
     table_fit = {k: float(v) for k, v in fallback_table().get("fit", {}).items()}
     lengths = {**fallback_lengths(), **measured_lengths(timings)}
+    at_budget, gap = budget_lengths(timings), start_up(timings)
     runs = ", ".join(sorted(set(timings["run"]))) if not timings.empty else ""
     measured = measured_points(timings)
     if cache is not None:
@@ -336,13 +338,12 @@ def load(cache_dir: Path | None = None, published: Path = PUBLISHED, cpu_model: 
         note = (f", scaled to in-run speed by the published {', '.join(sorted(set(same['run'])))}" if scale
                 else " (no published run on this CPU model: short timings, a full run may be slower)")
         return Rates(f"calibrated on this machine ({cache.get('at', '?')}, `suites calibrate`){note}", True,
-                     scaled, points, {**table_fit, **cache.get("fit", {})}, lengths, start_up(timings),
-                     budget_lengths(timings))
+                     scaled, points, {**table_fit, **cache.get("fit", {})}, lengths, gap, at_budget)
     if measured:
         cpus = sorted(set(timings["cpu_model"].astype(str)))
         other = "" if here in cpus else f"; not this machine's CPU ({here}): run `python -m suites calibrate`"
         return Rates(f"measured in the published {runs} on {', '.join(cpus)}{other}", here in cpus,
-                     {**table, **measured}, table, table_fit, lengths, start_up(timings), budget_lengths(timings))
+                     {**table, **measured}, table, table_fit, lengths, gap, at_budget)
     return Rates("UNCALIBRATED: suites/config/costs.toml, rates of another machine type; run `python -m suites "
                  "calibrate` for this machine's", False, table, table, table_fit, lengths, 0.0)
 

@@ -43,6 +43,20 @@ SMOKE_CAPS = {"dqfd": {"pretrain_steps": 200}, "bc": {"max_epochs": 25}}
 SMOKE_DQFD_EPISODES = 4
 
 
+def _at_smoke_budget(suite: Suite, method: Method, budget: int, params: dict, episodes: int | None):
+    """(method, episodes, params) of a smoke trial: the suite's smoke params for PPO, the caps above,
+    fixed-policy evaluations and PPO-finetune's pre-training within the budget. ``episodes``: the
+    count asked for on the command line, which every learner then gets, DQfD too."""
+    if method.learner in ("ppo", "ppo_finetune"):
+        params.update(suite.smoke_params)
+    for key, cap in SMOKE_CAPS.get(method.learner, {}).items():
+        params[key] = min(params.get(key, cap), cap)
+    method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget),
+                                 pretrain_episodes=min(method.pretrain_episodes, budget))
+    own = min(budget, SMOKE_DQFD_EPISODES) if not episodes and method.learner == "dqfd" else budget
+    return method, own, params
+
+
 LIMITS = {"seeds": "a seed's environment seeds stay apart from every other seed's below it",
           "episodes": "per trial; a seed's records are held in memory until it finishes",
           "trials": "the manifest keeps one entry per trial"}  # why each bound (suites.definition.registry)
@@ -196,14 +210,9 @@ def plan(suite: Suite, seeds: int | None = None, episodes: int | None = None, sm
         for name in setting.methods:
             method = setting.method_here(methods[name])
             params = {**load_hyperparams(method.learner).get(setting.task, {}), **method.params}
-            if smoke and method.learner in ("ppo", "ppo_finetune"):
-                params.update(suite.smoke_params)
-            for key, cap in (SMOKE_CAPS.get(method.learner, {}) if smoke else {}).items():
-                params[key] = min(params.get(key, cap), cap)
+            own = budget
             if smoke:
-                method = dataclasses.replace(method, eval_episodes=min(method.eval_episodes, budget),
-                                             pretrain_episodes=min(method.pretrain_episodes, budget))
-            own = min(budget, SMOKE_DQFD_EPISODES) if smoke and not episodes and method.learner == "dqfd" else budget
+                method, own, params = _at_smoke_budget(suite, method, budget, params, episodes)
             for seed in range(n_seeds):
                 trials.append(PlannedTrial(setting, method, seed, own, params))
     trials.sort(key=lambda t: not t.method.trains)
