@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import wraps
 
 import numpy as np
 import pandas as pd
@@ -30,6 +31,19 @@ from suites.analysis.claims.verdict import claim_verdict, test_verdict
 from suites.definition.claims import CENSORED_METRICS, Claim, load_claims
 
 POWER = 0.8
+
+
+def _one_blas_thread(decide):
+    """The resampling tests' matrix products are small (2,000 x 60): OpenBLAS's other threads only
+    spin on them, and beside other work (a run's trials, the tests' other workers) that spinning
+    slows every process down. Measured on the claims' simulation: twice the CPU time with two."""
+    @wraps(decide)
+    def run(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            return decide(*args, **kwargs)
+    return run
 
 
 @dataclass
@@ -177,6 +191,7 @@ def _look(arms: Arms, claims, state: State, level_of, look: int | None, n_boot: 
     return [results[c.id] for c in claims]
 
 
+@_one_blas_thread
 def evaluate_claims(per_seed: pd.DataFrame, claims: list[Claim] | None = None, *, n_boot: int = 2000,
                     seed: int = 0) -> list[ClaimResult]:
     """Verdicts of ``claims`` (default: the shipped registry) on ``per_seed``, at each claim's alpha.
@@ -196,6 +211,7 @@ def seeds_per_arm(arms: Arms, c: Claim) -> int:
     return min(counts) if counts else 0
 
 
+@_one_blas_thread
 def sequential_claims(per_seed: pd.DataFrame, claims: list[Claim], planned: list[int], rule: str, *,
                       raised: list[dict] | None = None, n_boot: int = 2000,
                       seed: int = 0) -> tuple[list[ClaimResult], int]:

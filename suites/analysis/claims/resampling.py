@@ -89,6 +89,17 @@ def relabellings(n_a: int, n_b: int, n_perm: int = N_PERM, seed: int = 0) -> tup
     return out, exact
 
 
+@lru_cache(maxsize=16)  # a float copy of the indices: up to 20,000 x 60 each
+def _membership(n_a: int, n_b: int, n_perm: int = N_PERM, seed: int = 0) -> np.ndarray:
+    """``(R, n_a + n_b)`` 0/1 rows: which pooled values form arm a in each of :func:`relabellings`.
+    A sum over arm a is then one matrix product, several times faster than gathering ``(R, n_a)``."""
+    idx, _ = relabellings(n_a, n_b, n_perm, seed)
+    out = np.zeros((idx.shape[0], n_a + n_b))
+    np.put_along_axis(out, idx, 1.0, axis=1)
+    out.setflags(write=False)
+    return out
+
+
 @lru_cache(maxsize=32)
 def _orders(sizes: tuple[int, ...], n_perm: int, seed: int) -> np.ndarray:
     """``(n_perm, sum(sizes))`` index permutations that shuffle within each consecutive block of ``sizes``."""
@@ -122,9 +133,10 @@ def _welch_t(d, va, vb, na: int, nb: int, scale: float) -> np.ndarray:
         return np.where(se > 0, d / np.where(se > 0, se, 1.0), known)
 
 
-def _welch_of_relabellings(pooled: np.ndarray, idx: np.ndarray, n_a: int) -> tuple[np.ndarray, float]:
-    """Welch's t of every relabelling ``(R,)`` and of the observed split (the first ``n_a`` values),
-    from sums and sums of squares (the other arm's are the totals less arm a's)."""
+def _welch_of_relabellings(pooled: np.ndarray, member: np.ndarray, n_a: int) -> tuple[np.ndarray, float]:
+    """Welch's t of every relabelling ``(R,)`` (``member``: :func:`_membership`) and of the observed
+    split (the first ``n_a`` values), from sums and sums of squares (the other arm's are the totals
+    less arm a's)."""
     n_b = pooled.size - n_a
     scale = float(np.abs(pooled).max()) if pooled.size else 0.0
     z = pooled - pooled.mean()  # centred, so the sums of squares lose no precision
@@ -136,8 +148,8 @@ def _welch_of_relabellings(pooled: np.ndarray, idx: np.ndarray, n_a: int) -> tup
         vb = (qb - sb * sb / n_b) / (n_b - 1)
         return _welch_t(sa / n_a - sb / n_b, va, vb, n_a, n_b, max(scale, 1e-300))
 
-    za = z[idx]
-    null = stat(za.sum(axis=1), (za * za).sum(axis=1))
+    sums = member @ np.stack([z, z * z], axis=1)
+    null = stat(sums[:, 0], sums[:, 1])
     obs = float(stat(np.array([z[:n_a].sum()]), np.array([(z[:n_a] ** 2).sum()]))[0])
     return null, obs
 
@@ -155,24 +167,29 @@ def two_sample(a: np.ndarray, b: np.ndarray, c: float, n_perm: int = N_PERM, see
     """Studentized permutation test of ``mean(a) - mean(b)`` against ``c``: (p of "> c", p of "< c")."""
     x = np.asarray(a, dtype=float) - c
     y = np.asarray(b, dtype=float)
-    idx, exact = relabellings(x.size, y.size, n_perm, seed)
-    null, obs = _welch_of_relabellings(np.concatenate([x, y]), idx, x.size)
+    _, exact = relabellings(x.size, y.size, n_perm, seed)
+    null, obs = _welch_of_relabellings(np.concatenate([x, y]), _membership(x.size, y.size, n_perm, seed), x.size)
     return _p(null, obs, exact)
 
 
 @lru_cache(maxsize=32)
 def _resamples(n: int, n_boot: int, seed: int, arm: int) -> np.ndarray:
-    out = np.random.default_rng([seed, arm, n]).integers(0, n, (n_boot, n))
+    """``(n_boot, n)``: how many times each value is drawn in each bootstrap resample (the draws'
+    counts, so a resample's sums are one matrix product)."""
+    draws = np.random.default_rng([seed, arm, n]).integers(0, n, (n_boot, n))
+    out = np.zeros((n_boot, n))
+    np.add.at(out, (np.arange(n_boot)[:, None], draws), 1.0)
     out.setflags(write=False)
     return out
 
 
-def _moments(v: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and variance (ddof 1) of every resample ``v[idx]``, from sums of values centred on v's mean."""
+def _moments(v: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and variance (ddof 1) of every resample (``counts``: :func:`_resamples`), from sums of
+    values centred on v's mean."""
     z = v - v.mean()
-    r = z[idx]
-    s = r.sum(axis=1)
-    return s / v.size, ((r * r).sum(axis=1) - s * s / v.size) / (v.size - 1)
+    sums = counts @ np.stack([z, z * z], axis=1)
+    s = sums[:, 0]
+    return s / v.size, (sums[:, 1] - s * s / v.size) / (v.size - 1)
 
 
 def _resampled_moments(a, b, n_boot: int, seed: int):
@@ -218,9 +235,9 @@ def poi(a: np.ndarray, b: np.ndarray, n_perm: int = N_PERM, seed: int = 0) -> tu
     rank sum over the pooled values (mid-ranks for ties), so each relabelling only sums ranks."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ranks = st.rankdata(np.concatenate([a, b]))
-    idx, exact = relabellings(a.size, b.size, n_perm, seed)
+    _, exact = relabellings(a.size, b.size, n_perm, seed)
     offset, pairs = a.size * (a.size + 1) / 2, a.size * b.size
-    null = (ranks[idx].sum(axis=1) - offset) / pairs
+    null = (_membership(a.size, b.size, n_perm, seed) @ ranks - offset) / pairs  # sums of half-integers: exact
     return _p(null, float((ranks[:a.size].sum() - offset) / pairs), exact)
 
 

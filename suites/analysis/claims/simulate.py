@@ -151,13 +151,11 @@ def arms_of(dist: str, scenario: str) -> dict[tuple[str, str], Arm]:
 
 def table(rng: np.random.Generator, arms: dict, n: int = PLANNED[-1], cap: float | None = None) -> pd.DataFrame:
     """A per-seed table of ``n`` seeds per arm, the metric of every claim filled from one draw."""
-    parts = []
-    for (setting, method), arm in arms.items():
-        v = arm.draw(rng, n)
-        parts.append(pd.DataFrame({"setting": setting, "method": method, "seed": np.arange(n), "final": v,
-                                   "eval_after_200": v, "episodes_to_solved": v,
-                                   "return_cap": np.nan if cap is None else cap}))
-    return pd.concat(parts, ignore_index=True)
+    values = np.concatenate([arm.draw(rng, n) for arm in arms.values()])  # one frame: a replication builds one
+    k = len(arms)
+    return pd.DataFrame({"setting": np.repeat([s for s, _ in arms], n), "method": np.repeat([m for _, m in arms], n),
+                         "seed": np.tile(np.arange(n), k), "final": values, "eval_after_200": values,
+                         "episodes_to_solved": values, "return_cap": np.full(k * n, np.nan if cap is None else cap)})
 
 
 def run(arms: dict, claims: list[Claim], reps: int, rule: str = "pocock", seed: int = 0,
