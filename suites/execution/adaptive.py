@@ -78,8 +78,11 @@ def settings_table(suite: Suite) -> list[dict]:
 
 def replay(run_dir: Path, suite: Suite, claims: list[Claim], planned: list[int], rule: str, upto: int | None = None):
     """(claim results, looks completed) of the run folder's records so far, seeds below ``upto`` only:
-    a resumed run whose folder holds later rounds' seeds already still takes each round's look in turn."""
-    records = runs.combine(run_dir)
+    a resumed run whose folder holds later rounds' seeds already still takes each round's look in turn.
+    Read from the trial files, in memory: the round's run (or the combine of a round with nothing
+    to run) has just written records.parquet, and writing every record to records.csv again at each
+    look costs a long run minutes."""
+    records = runs.gather(run_dir)
     tasks = load_tasks()
     solved = {name: t.solved_return for name, t in tasks.items()}
     caps = {name: t.max_return for name, t in tasks.items()}
@@ -133,6 +136,8 @@ def run_adaptive(suite: Suite, run_dir: Path, *, round_seeds: int = DEFAULT_ROUN
             run_dir, failed = execute(the_plan, run_dir, resume=resume or k > 0, log=log, **execute_kwargs)
             if failed:
                 return run_dir, failed  # a later round would test claims on missing seeds
+        else:  # a resumed round with nothing left to run: records.parquet may predate its last trials
+            runs.combine(run_dir)
         _note_round(run_dir, adaptive, k, n, wanted)
         results, completed = replay(run_dir, suite, claims, planned, spending, upto=n)
         still = undecided(results)
