@@ -1,5 +1,7 @@
 """Fixtures the test modules share."""
 
+import signal
+import threading
 import warnings
 
 import numpy as np
@@ -8,6 +10,12 @@ import pytest
 from suites.envs.cartpole import make_cartpole
 from suites.execution.demos import collect
 from suites.experts import load_expert
+
+# pytest started in the background by a script (`pytest ... &`) inherits SIGINT ignored, and so would
+# every run a test starts, which would then sit through the Ctrl-C test's signal; a terminal's Ctrl-C
+# is what the tests mean to send
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN and threading.current_thread() is threading.main_thread():
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")

@@ -117,6 +117,26 @@ def test_an_invalid_claims_file_is_one_line_and_writes_nothing(tmp_path, monkeyp
     assert not (run / "report").exists()
 
 
+def test_report_takes_several_run_folders_and_checks_them_all_first(tmp_path, monkeypatch):
+    """`report A B` makes both reports; a folder whose report cannot be written stops it before any."""
+    from suites import cli as suites_cli
+    from suites.analysis import report
+    from suites.store.runs import COLUMNS, RUN_FORMAT, write_manifest
+
+    made = []
+    monkeypatch.setattr(report, "make_report", lambda run_dir, **_: made.append(run_dir))
+    folders = [tmp_path / name for name in ("a", "b")]
+    for run in folders:
+        write_manifest(run, {"run_format": RUN_FORMAT, "suite": {"name": "normal", "settings": []}})
+        pd.DataFrame(columns=COLUMNS).to_parquet(run / "records.parquet")
+    assert suites_cli.main(["report", *map(str, folders)]) == 0
+    assert made == folders
+    made.clear()
+    (folders[1] / "report").write_text("a file where the report folder goes")
+    assert suites_cli.main(["report", *map(str, folders)]) == 2
+    assert made == []
+
+
 def test_output_folder_holding_another_run_is_refused(tmp_path):
     (tmp_path / "manifest.json").write_text("{}")
     out = cli("run", "normal", "--smoke", "--out", str(tmp_path))
@@ -263,8 +283,6 @@ def test_smoke_run_of_every_suite_end_to_end(tmp_path):
         assert (copy / "report" / name).read_bytes() == (shown / "report" / name).read_bytes(), name
     refused = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
     assert refused.returncode == 2 and "already holds a published run (--force replaces it)" in refused.stderr
-    several = cli("report", str(run_dir), str(run_dir))  # several folders at once
-    assert several.returncode == 0, several.stderr
 
 
 # run elsewhere: sensitivity in tests/test_sensitivity_run.py, obs_norm's scaling in tests/test_obs_scale.py
