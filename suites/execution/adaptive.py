@@ -79,10 +79,9 @@ def settings_table(suite: Suite) -> list[dict]:
 def replay(run_dir: Path, suite: Suite, claims: list[Claim], planned: list[int], rule: str, upto: int | None = None):
     """(claim results, looks completed) of the run folder's records so far, seeds below ``upto`` only:
     a resumed run whose folder holds later rounds' seeds already still takes each round's look in turn.
-    Read from the trial files, in memory: the round's run (or the combine of a round with nothing
-    to run) has just written records.parquet, and writing every record to records.csv again at each
-    look costs a long run minutes."""
-    records = runs.gather(run_dir)
+    It reads records.parquet, which the round's run (or the combine of a round with nothing to run)
+    has just written: combining again would rewrite every record to records.csv at each look."""
+    records = runs.read_records(run_dir)
     tasks = load_tasks()
     solved = {name: t.solved_return for name, t in tasks.items()}
     caps = {name: t.max_return for name, t in tasks.items()}

@@ -166,22 +166,19 @@ def finished_trials(run_dir: Path) -> set[str]:
     return {p.stem for p in (run_dir / "trials").glob("*.parquet")}
 
 
-def gather(run_dir: Path) -> pd.DataFrame:
-    """Every trial file's records in one frame (sorted, so the order is stable), without writing it."""
+def combine(run_dir: Path) -> pd.DataFrame:
+    """Gather the trial files into records.parquet and records.csv (sorted, so the order is stable)."""
     import pandas as pd  # here, not at the top: the command line's start-up stays without pandas
 
     files = sorted((run_dir / "trials").glob("*.parquet"))
     if not files:
-        return pd.DataFrame(columns=COLUMNS)
-    manifest = _manifest_if_any(run_dir)
-    frame = pd.concat([with_setting_columns(with_after_episode(pd.read_parquet(f)), manifest) for f in files],
-                      ignore_index=True)[COLUMNS]
-    return frame.sort_values(SORT_KEYS, kind="stable").reset_index(drop=True)
-
-
-def combine(run_dir: Path) -> pd.DataFrame:
-    """Gather the trial files into records.parquet and records.csv."""
-    frame = gather(run_dir)
+        frame = pd.DataFrame(columns=COLUMNS)
+    else:
+        manifest = _manifest_if_any(run_dir)
+        frame = pd.concat([with_setting_columns(with_after_episode(pd.read_parquet(f)), manifest) for f in files],
+                          ignore_index=True)[COLUMNS]
+        frame = frame.sort_values(SORT_KEYS, kind="stable")
+        frame = frame.reset_index(drop=True)
     atomic_write_bytes(run_dir / "records.parquet", frame.to_parquet(index=False))
     atomic_write_bytes(run_dir / "records.csv", frame.to_csv(index=False).encode())
     return frame

@@ -90,14 +90,15 @@ def relabellings(n_a: int, n_b: int, n_perm: int = N_PERM, seed: int = 0) -> tup
 
 
 @lru_cache(maxsize=16)  # a float copy of the indices: up to 20,000 x 60 each
-def _membership(n_a: int, n_b: int, n_perm: int = N_PERM, seed: int = 0) -> np.ndarray:
-    """``(R, n_a + n_b)`` 0/1 rows: which pooled values form arm a in each of :func:`relabellings`.
-    A sum over arm a is then one matrix product, several times faster than gathering ``(R, n_a)``."""
-    idx, _ = relabellings(n_a, n_b, n_perm, seed)
+def _membership(n_a: int, n_b: int, n_perm: int = N_PERM, seed: int = 0) -> tuple[np.ndarray, bool]:
+    """:func:`relabellings` as ``(R, n_a + n_b)`` 0/1 rows (which pooled values form arm a), and
+    whether they are all of them. A sum over arm a is then one matrix product, several times faster
+    than gathering ``(R, n_a)``."""
+    idx, exact = relabellings(n_a, n_b, n_perm, seed)
     out = np.zeros((idx.shape[0], n_a + n_b))
     np.put_along_axis(out, idx, 1.0, axis=1)
     out.setflags(write=False)
-    return out
+    return out, exact
 
 
 @lru_cache(maxsize=32)
@@ -167,8 +168,8 @@ def two_sample(a: np.ndarray, b: np.ndarray, c: float, n_perm: int = N_PERM, see
     """Studentized permutation test of ``mean(a) - mean(b)`` against ``c``: (p of "> c", p of "< c")."""
     x = np.asarray(a, dtype=float) - c
     y = np.asarray(b, dtype=float)
-    _, exact = relabellings(x.size, y.size, n_perm, seed)
-    null, obs = _welch_of_relabellings(np.concatenate([x, y]), _membership(x.size, y.size, n_perm, seed), x.size)
+    member, exact = _membership(x.size, y.size, n_perm, seed)
+    null, obs = _welch_of_relabellings(np.concatenate([x, y]), member, x.size)
     return _p(null, obs, exact)
 
 
@@ -235,9 +236,9 @@ def poi(a: np.ndarray, b: np.ndarray, n_perm: int = N_PERM, seed: int = 0) -> tu
     rank sum over the pooled values (mid-ranks for ties), so each relabelling only sums ranks."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ranks = st.rankdata(np.concatenate([a, b]))
-    _, exact = relabellings(a.size, b.size, n_perm, seed)
+    member, exact = _membership(a.size, b.size, n_perm, seed)
     offset, pairs = a.size * (a.size + 1) / 2, a.size * b.size
-    null = (_membership(a.size, b.size, n_perm, seed) @ ranks - offset) / pairs  # sums of half-integers: exact
+    null = (member @ ranks - offset) / pairs  # sums of half-integers: exact
     return _p(null, float((ranks[:a.size].sum() - offset) / pairs), exact)
 
 
