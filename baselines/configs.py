@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-TIMEOUT_MODES = ("bootstrap", "terminal")  # PPO at a time limit: bootstrap V(s') or treat it as terminal
+TIMEOUT_MODES = ("bootstrap", "terminal")
+DQFD_BACKENDS = ("numba", "numpy")  # DQfD's update: compiled (baselines/dqfd_numba.py) or the numpy reference  # PPO at a time limit: bootstrap V(s') or treat it as terminal
 
 
 @dataclass
@@ -69,8 +70,11 @@ class DQfDConfig:
     epsilon_start: float = 0.01  # optional linear decay from epsilon_start to epsilon ...
     epsilon_decay_steps: int = 0  # ... over this many env steps; 0 = off: pre-training already gives a good greedy policy
     tree_block: int = 32  # leaves per block of the two-level sum structure (fastest measured for ~50k rows)
+    backend: str = "numba"  # the update's arithmetic: "numba" (compiled) or "numpy" (the reference, no compiler)
 
     def __post_init__(self) -> None:
+        if self.backend not in DQFD_BACKENDS:
+            raise ValueError(f"backend must be one of {DQFD_BACKENDS}, got {self.backend!r}")
         if self.n_step < 1 or self.batch_size < 1 or self.train_freq < 1 or self.target_update < 1:
             raise ValueError("n_step, batch_size, train_freq and target_update must be >= 1")
         if not (self.eps_a > 0 and self.eps_d > 0):

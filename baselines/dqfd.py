@@ -1,8 +1,11 @@
 """DQfD (Hester et al., AAAI 2018), sized for CartPole-like tasks, as the RLBNK paper's baseline;
 one learner trains a block of S independent seeds together.
 
-Reads top to bottom: config, the loss pieces (pure functions), the stacked network storage, the
-learner (acting, ``learn``, the update, persistence), one seed's greedy policy.
+Reads top to bottom: the stacked network storage, the learner (acting, ``learn``, the update,
+persistence), one seed's greedy policy. The arithmetic of the update and of acting is a backend's
+(``DQfDConfig.backend``): ``"numba"`` (the default, :mod:`baselines.dqfd_numba`: one compiled call per
+update) or ``"numpy"`` (:mod:`baselines.dqfd_numpy`, the readable reference, no compiler). Both
+compute the loss below; their records differ in the last bits (tanh, BLAS), not in what is learned.
 
 Loss, per sampled transition i with importance weight w_i (mean over the batch):
     J = w_i * [ H(Q(s,a) - y_1) + lambda_n * H(Q(s,a) - y_n) + lambda_e * demo_i * J_E ]
@@ -33,32 +36,11 @@ explore?, the random action and the batch's stratified replay draws, per pre-tra
 latter), prioritized replay (the demonstrations are shared data, their priorities are the seed's),
 n-step windows, episode counter and beta. ``learn(venv, episodes)`` steps environment i for seed i
 (``venv`` is a :mod:`baselines.vector_env` object); a seed that has run its episodes stops and the
-others go on in a smaller stack. The work of the seeds is batched: every array has a leading seed
-axis, products are stacked ``np.matmul`` calls (one BLAS call per seed's matrix, the same shapes
-whatever the stack), everything else is elementwise or a reduction along a contiguous last axis,
-and a Python loop over the seeds is left where numpy has no stacked form (``searchsorted``) or
-picks its kernel from the whole call (``power``: see ``replay.importance_weights``). So a seed gets
-the same bits whichever seeds share its block and however many are still running:
-tests/test_dqfd.py checks seed 3's records, networks, Adam state and replay alone, in [0, 1, 2, 3]
-and in [3, 7, 8, 9].
-
-Speed. The update (forward, hand-written backward, Adam with torch's formula) runs in numpy on
-float32 arrays: a torch autograd update costs ~1 ms here (torch's tanh kernel, the optimiser's
-per-step overhead). tests/test_dqfd.py checks the gradient against torch autograd of the same loss
-and the Adam step against ``torch.optim.Adam``. The networks are feature-major (activations
-(S, h, N), one column per state) with the bias folded into each layer's matrix (see ``Layout``),
-and the online and target nets run on the next states in one stacked pass. Measured on one core of
-this project's 2-core machine (``taskset -c 0``, CartPole ``VectorCartPole``, best of 3-5 runs; the
-single-seed version: ~2,900 env steps/s), env steps/s per core while every seed of the block runs:
-S = 1: ~2,500, S = 5: ~5,500, S = 10: ~6,500, S = 20: ~7,600 (pre-training: ~3,700 / 7,000 / 7,800 /
-8,300 seed-updates/s). The update bounds it, ~120 us per seed at S = 20: ~45 us of arithmetic
-(~4 MFLOP of products at ~150 GFLOP/s, tanh on 41k activations at ~0.34 ns), ~20 us for the
-prioritized draw (prefix sums, one ``searchsorted`` per seed), ~10 us Adam (13 passes over the
-4,610 parameters), and priority updates, gathers and numpy's per-call overhead (~200 calls a step,
-shared by the seeds). numpy's BLAS is held to one thread (``set_blas_threads``), as torch is.
-``benchmarks/test_dqfd_reference.py`` times this update against the same update compiled by JAX.
-Which bits a product gives depends on its shape (OpenBLAS), so the products keep their shapes: the
-online and target passes on [s' | s_n] are one 128-column product each, not two of 64.
+others go on in a smaller stack. Every array has a leading seed axis, and each backend computes a
+seed's numbers from its own rows by operations that do not depend on the stack, so a seed gets the
+same bits whichever seeds share its block and however many are still running: tests/test_dqfd.py
+checks seed 3's records, networks, Adam state and replay alone, in [0, 1, 2, 3] and in [3, 7, 8, 9].
+numpy's and SciPy's BLAS are held to one thread (``set_blas_threads``), as torch is.
 
 The replay (demonstrations included) is not part of ``state_dict``, as PPO's rollout is not.
 
@@ -69,7 +51,6 @@ scaled) and the greedy policies, which take raw observations.
 
 from __future__ import annotations
 
-import math
 import time
 from types import SimpleNamespace
 from typing import Iterator, Sequence
@@ -78,6 +59,8 @@ import numpy as np
 import torch
 
 from baselines.configs import DQfDConfig  # noqa: F401 (re-exported: the learner's own config)
+# the numpy update's pieces, re-exported: what the tests and benchmarks check against
+from baselines.dqfd_numpy import NumpyBackend, double_q_target, margin_loss, stacked_forward  # noqa: F401
 from baselines.mlp import mlp, set_torch_threads
 from baselines.obs_scale import ObsScale
 from baselines.records import EpisodeRecord
@@ -86,41 +69,6 @@ from baselines.vector_env import as_vector
 
 
 UNIFORM_CHUNK = 64  # rows of uniforms drawn per generator call (one call per seed per chunk)
-
-
-# ----------------------------------------------------------------- loss pieces (numpy, any leading shape)
-def margin_table(n_actions: int, margin: float, dtype=np.float32) -> np.ndarray:
-    """l(a_E, a) as a matrix: row a_E holds ``margin`` everywhere but at a_E (exactly 0 there, so
-    Q + l keeps Q(s, a_E) bit for bit)."""
-    table = np.full((n_actions, n_actions), margin, dtype=dtype)
-    np.fill_diagonal(table, 0.0)
-    return table
-
-
-def margin_loss(q: np.ndarray, expert_action: np.ndarray, margin: float) -> np.ndarray:
-    """J_E per row: max_a [Q(s,a) + l(a_E,a)] - Q(s,a_E), l = margin for a != a_E, else 0."""
-    q = np.asarray(q)
-    a = np.asarray(expert_action)
-    aug = q + margin_table(q.shape[-1], margin, q.dtype)[a]
-    return aug.max(axis=-1) - np.take_along_axis(q, a[..., None], -1)[..., 0]
-
-
-def double_q_target(q_online_next: np.ndarray, q_target_next: np.ndarray, reward: np.ndarray,
-                    discount: np.ndarray) -> np.ndarray:
-    """reward + discount * Q_target(s', argmax_a Q_online(s', a))."""
-    a = np.argmax(q_online_next, axis=-1)
-    return reward + discount * np.take_along_axis(q_target_next, a[..., None], -1)[..., 0]
-
-
-def tanh_grad(h: np.ndarray) -> np.ndarray:
-    """1 - h**2 for h = tanh(z): d tanh / dz."""
-    out = np.multiply(h, h)
-    return np.subtract(1.0, out, out=out)
-
-
-def huber(x: np.ndarray, delta: float) -> np.ndarray:
-    ax = np.abs(x)
-    return np.where(ax <= delta, 0.5 * x * x, delta * (ax - 0.5 * delta))
 
 
 # ----------------------------------------------------------------- network storage
@@ -172,66 +120,6 @@ class Layout:
         return net
 
 
-def with_ones(x: np.ndarray) -> np.ndarray:
-    """Feature-major inputs (S, d, N) with a row of ones appended -> (S, d+1, N) (the bias input)."""
-    out = np.empty((x.shape[0], x.shape[1] + 1, x.shape[2]), dtype=np.float32)
-    out[:, :-1] = x
-    out[:, -1] = 1.0
-    return out
-
-
-def stacked_forward(mats: list[np.ndarray], x: np.ndarray, keep: bool = False):
-    """Network k on the columns of x[k]: feature-major (..., d+1, N) inputs with a last row of ones,
-    matrices (..., out, in + 1) (the inputs broadcast against them: (2, S) stacks of online and target
-    nets on (S, d+1, N) inputs) -> Q (..., A, N); ``keep`` also returns both hidden activations (..., h+1, N),
-    ones row included, for the backward pass.
-
-    Feature-major because OpenBLAS is fastest here on ``M @ X`` with both operands as stored (measured
-    ~1.5x faster than ``X @ W.T`` for the 64 x 64 layer)."""
-    m1, m2, m3 = mats
-    hidden = m1.shape[-2]
-    shape = m1.shape[:-2] + (hidden + 1, x.shape[-1])  # the matrices carry every leading axis
-    h1 = np.empty(shape, dtype=np.float32)
-    h2 = np.empty_like(h1)
-    h1[..., hidden, :] = h2[..., hidden, :] = 1.0
-    z1, z2 = h1[..., :hidden, :], h2[..., :hidden, :]  # each net's block is contiguous: one tanh loop per net
-    np.matmul(m1, x, out=z1)
-    np.tanh(z1, out=z1)
-    np.matmul(m2, h1, out=z2)
-    np.tanh(z2, out=z2)
-    q = np.matmul(m3, h2)
-    return (q, h1, h2) if keep else q
-
-
-def greedy(q: np.ndarray) -> np.ndarray:
-    """argmax over the action axis of (..., A, N) Q values, the first action on ties (as np.argmax),
-    by comparisons: ``np.argmax(q, axis=-2)`` over so short a middle axis costs ~10 us a call."""
-    if q.shape[-2] == 2:
-        return (q[..., 1, :] > q[..., 0, :]).astype(np.int64)
-    best, idx = q[..., 0, :], np.zeros(q.shape[:-2] + q.shape[-1:], dtype=np.int64)
-    for j in range(1, q.shape[-2]):
-        better = q[..., j, :] > best
-        idx[better] = j
-        best = np.where(better, q[..., j, :], best)
-    return idx
-
-
-class _Positions:
-    """Flat positions of the entries arr[s, a[s, j], j] (j < cols) of a C-contiguous (S, A, N) array,
-    cheaper than ``take_along_axis``; the (seed, column) part is cached per shape."""
-
-    def __init__(self):
-        self._base: dict[tuple, np.ndarray] = {}
-
-    def __call__(self, shape: tuple, a: np.ndarray) -> np.ndarray:
-        n_seeds, n_act, n_col = shape
-        key = (n_seeds, n_act, n_col, a.shape[1])
-        base = self._base.get(key)
-        if base is None:
-            base = self._base[key] = np.arange(n_seeds)[:, None] * (n_act * n_col) + np.arange(a.shape[1])
-        return base + a * n_col
-
-
 class Nets:
     """The network state of some seeds, stacked along the seed axis: parameters and target
     parameters (one (2, S, size) array, so that both nets run on the next states in one stacked
@@ -267,20 +155,31 @@ class Nets:
 
 
 def set_blas_threads() -> None:
-    """One BLAS thread for numpy, as ``set_torch_threads`` does for torch.
+    """One thread for every BLAS loaded so far (numpy's, and SciPy's, which the numba backend's
+    products call), as ``set_torch_threads`` does for torch; again when another one has come since.
 
     OpenBLAS threads the update's 64 x 65 by 65 x 128 products over the cores; with other trials on
-    the machine its spinning threads cut throughput by up to 10x (measured for the single-seed
-    version: ~200 instead of ~2000 env steps/s).
+    the machine its spinning threads cut throughput by up to 10x.
     """
-    global _BLAS_LIMIT
-    if _BLAS_LIMIT is None:
-        from threadpoolctl import threadpool_limits
+    from threadpoolctl import threadpool_info, threadpool_limits
 
-        _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")  # applied now, kept for the process
+    loaded = {lib["filepath"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+    if not loaded <= _BLAS_LIMITED:
+        _BLAS_LIMITS.append(threadpool_limits(limits=1, user_api="blas"))  # applied now, kept for the process
+        _BLAS_LIMITED.update(loaded)
 
 
-_BLAS_LIMIT = None
+_BLAS_LIMITED: set[str] = set()
+_BLAS_LIMITS: list = []
+
+
+def make_backend(config: DQfDConfig, layout: Layout):
+    """The update's arithmetic for ``config.backend`` (see the module docstring)."""
+    if config.backend == "numba":
+        from baselines.dqfd_numba import NumbaBackend  # compiles (or loads numba's cache) on first use
+
+        return NumbaBackend(config, layout)
+    return NumpyBackend(config, layout)
 
 
 class _Uniforms:
@@ -315,7 +214,6 @@ class DQfD:
     def __init__(self, obs_dim: int, n_actions: int, config: DQfDConfig | None = None,
                  seeds: Sequence[int] = (0,), demos=None, obs_scale: ObsScale | None = None):
         set_torch_threads()
-        set_blas_threads()
         cfg = self.config = config or DQfDConfig()
         self.seeds = [int(s) for s in seeds]
         if not self.seeds:
@@ -342,10 +240,8 @@ class DQfD:
         demo_rows = demo_transitions(demos, cfg.n_step, cfg.gamma) if demos is not None else []
         self.replay = PrioritizedReplay(n, obs_dim, demo_rows, cfg.buffer_size, cfg.alpha, cfg.eps_a, cfg.eps_d,
                                         block=cfg.tree_block)
-        self._margin = margin_table(n_actions, cfg.margin)
-        self._l2 = (2.0 * cfg.lambda_l2) * self.layout.weight_mask  # d(L2)/d(theta) = this * theta
-        self._bias_corr = np.zeros((0, 2), dtype=np.float32)
-        self._positions = _Positions()
+        self.backend = make_backend(cfg, self.layout)
+        set_blas_threads()  # after the backend's import: numba's products run in SciPy's BLAS
 
     # ----------------------------------------------------------------- acting
     def inputs(self, obs: np.ndarray) -> np.ndarray:
@@ -354,10 +250,7 @@ class DQfD:
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         """Greedy actions, row i of raw obs (S, d) through seed i's network -> (S,)."""
-        return self._greedy(self.nets, self.inputs(obs))
-
-    def _greedy(self, nets: Nets, obs: np.ndarray) -> np.ndarray:
-        return greedy(stacked_forward(nets.mats, with_ones(obs[:, :, None])))[:, 0]
+        return self.backend.greedy(self.nets, self.inputs(obs))
 
     def policy(self, i: int) -> "GreedyPolicy":
         """Seed i's greedy policy (reads the live weights)."""
@@ -393,7 +286,7 @@ class DQfD:
             uniforms = _Uniforms(self.rngs, self.config.batch_size)
             beta = np.full(len(sid), self.config.beta0)
             for _ in range(steps):
-                self.train_step(nets, sid, uniforms.next(sid), beta)
+                self.backend.train_step(nets, self.replay, sid, uniforms.next(sid), beta)
             if nets is not self.nets:
                 self.nets.put(sid, nets)
         self.pretrained[sid] = True
@@ -430,7 +323,7 @@ class DQfD:
         while True:
             u = uniforms.next(sel)
             o = obs[sel]
-            act = self._greedy(nets, o)
+            act = self.backend.greedy(nets, o)
             explore = u[:, 0] < self.epsilon(t)
             if explore.any():
                 act = np.where(explore, np.minimum((u[:, 1] * n_act).astype(np.int64), n_act - 1), act)
@@ -449,11 +342,11 @@ class DQfD:
                     train = (replay.agent_added[sid] >= cfg.learning_starts) & (replay.size(sid) > 0)
                     ready = bool(train.all())
                 if ready:
-                    self.train_step(nets, sid, u[:, 2:], beta[sel])
+                    self.backend.train_step(nets, replay, sid, u[:, 2:], beta[sel])
                 elif train.any():  # some seeds wait for learning_starts: update the others alone
                     rows = np.flatnonzero(train)
                     part = nets.take(rows)
-                    self.train_step(part, sid[rows], u[rows, 2:], beta[sid[rows]])
+                    self.backend.train_step(part, replay, sid[rows], u[rows, 2:], beta[sid[rows]])
                     nets.put(rows, part)
             obs = next_obs
             ended = term | trunc
@@ -486,105 +379,19 @@ class DQfD:
     # ----------------------------------------------------------------- update
     def train_step(self, nets: Nets, sid: np.ndarray, u: np.ndarray, beta: np.ndarray) -> dict:
         """One prioritized update of each seed in ``sid`` (rows of ``nets``), from its uniforms
-        ``u`` (S', B): sample, gradient, Adam, new priorities, target copy."""
-        cfg = self.config
-        idx, weights = self.replay.sample(sid, u, beta)
-        batch = self.replay.batch(sid, idx)
-        td_abs = self.loss_and_grad(nets, batch, weights)[1]
-        if cfg.max_grad_norm > 0:
-            norm = np.sqrt(np.square(nets.grad).sum(axis=1))  # per seed, along the contiguous last axis
-            scale = np.where(norm > cfg.max_grad_norm, cfg.max_grad_norm / (norm + 1e-6), 1.0).astype(np.float32)
-            nets.grad *= scale[:, None]
-        self.adam_step(nets)
-        self.replay.update_priorities(sid, idx, td_abs)
-        nets.updates += 1
-        sync = nets.updates % cfg.target_update == 0
-        if sync.any():
-            nets.target[sync] = nets.theta[sync]
-        return {"idx": idx, "weights": weights, "td_abs": td_abs}
+        ``u`` (S', B): sample, gradient, Adam, new priorities, target copy. Returns each seed's
+        sampled rows, importance weights and |1-step TD| (S', B)."""
+        return self.backend.train_step(nets, self.replay, sid, u, beta, report=True)
 
     def loss_and_grad(self, nets: Nets, batch: Batch, weights: np.ndarray,
                       with_loss: bool = False) -> tuple[np.ndarray | None, np.ndarray]:
         """The DQfD loss of each seed's batch; writes the gradients into ``nets.grad``; returns
-        (per-seed loss if ``with_loss``, |1-step TD| (S', B)). Feature-major: Q values are (S', A, N)."""
-        cfg = self.config
-        n_seeds, bsz = batch.action.shape
-        a = batch.action
-        pos = self._positions
-        # online net on s (kept for the backward pass) and on [s' | s_n], the target net on [s' | s_n]
-        x = batch.inputs
-        q, h1, h2 = stacked_forward(nets.mats, x, keep=True)
-        q_next, q_tgt = stacked_forward(nets.pair_mats, batch.next_inputs)
-        # both double-Q targets at once: the first B columns the 1-step ones, the last B the n-step ones
-        y = batch.returns + batch.discounts * q_tgt.reshape(-1)[pos(q_tgt.shape, greedy(q_next))]
-        q_sa = q.reshape(-1)[pos(q.shape, a)]
-        td1, tdn = q_sa - y[:, :bsz], q_sa - y[:, bsz:]
-        aug = q + self._margin[a].swapaxes(1, 2)  # l(a_E, a) is 0 at a_E: Q(s, a_E) stays exact
-        a_max = greedy(aug)
-        w = weights.astype(np.float32) / bsz
-        delta = cfg.huber_delta
-        ge = w * cfg.lambda_e * batch.is_demo
-        loss = None
-        if with_loss:  # reductions along the last axis only
-            j_e = aug.max(axis=1) - q_sa
-            per = huber(td1, delta) + cfg.lambda_n * huber(tdn, delta)
-            l2 = (nets.theta * self.layout.weight_mask * nets.theta).sum(axis=1)
-            loss = (w * per).sum(axis=1) + (ge * j_e).sum(axis=1) + cfg.lambda_l2 * l2
-        # dL/dQ(s, .): one entry per column for the TD terms, one more for the margin's max, so plain
-        # fancy-index writes are exact
-        dq = np.zeros((n_seeds, self.n_actions, bsz), dtype=np.float32)
-        flat = dq.reshape(-1)
-        huber_grad = np.minimum(np.maximum(td1, -delta), delta)  # dH/dtd (np.clip's wrapper costs more)
-        huber_grad += cfg.lambda_n * np.minimum(np.maximum(tdn, -delta), delta)
-        flat[pos(dq.shape, a)] = w * huber_grad - ge
-        flat[pos(dq.shape, a_max)] += ge
-        # backward: [dW | db] = dz @ [h; 1]^T, one product per layer
-        hid = h1.shape[1] - 1
-        g1, g2, g3 = nets.grads
-        _, m2, m3 = nets.mats
-        np.matmul(dq, h2.swapaxes(1, 2), out=g3)
-        dz2 = np.matmul(m3[:, :, :hid].swapaxes(1, 2), dq)
-        dz2 *= tanh_grad(h2[:, :hid])
-        np.matmul(dz2, np.ascontiguousarray(h1.swapaxes(1, 2)), out=g2)  # copy: ~2x faster product
-        dz1 = np.matmul(m2[:, :, :hid].swapaxes(1, 2), dz2)
-        dz1 *= tanh_grad(h1[:, :hid])
-        np.matmul(dz1, x.swapaxes(1, 2), out=g1)
-        tmp = nets.tmp[0]
-        np.multiply(self._l2, nets.theta, out=tmp)
-        nets.grad += tmp
-        return loss, np.abs(td1)
-
-    def _bias_corrections(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lr / (1 - b1**t), sqrt(1 - b2**t)) as float32, from a table filled with Python floats
-        (what a single run's scalar arithmetic gives) and grown when t passes its end."""
-        if t.max() >= len(self._bias_corr):  # (rare: the table doubles)
-            cfg, size = self.config, max(2 * len(self._bias_corr), int(t.max()) + 1, 1024)
-            self._bias_corr = np.array([(cfg.lr / (1.0 - 0.9 ** k) if k else 0.0, math.sqrt(1.0 - 0.999 ** k))
-                                        for k in range(size)], dtype=np.float32)
-        return self._bias_corr[t, 0][:, None], self._bias_corr[t, 1][:, None]
+        (per-seed loss if ``with_loss``, |1-step TD| (S', B))."""
+        return self.backend.loss_and_grad(nets, batch, weights, with_loss)
 
     def adam_step(self, nets: Nets) -> None:
-        """torch.optim.Adam's update (betas 0.9/0.999) of every seed, in place, each with its own step
-        count; the same operations as the single-seed expression, in place into two scratch arrays."""
-        cfg = self.config
-        b1, b2 = 0.9, 0.999
-        nets.adam_t += 1
-        g, m, v = nets.grad, nets.adam_m, nets.adam_v
-        tmp, tmp2 = nets.tmp
-        np.subtract(g, m, out=tmp)
-        tmp *= 1.0 - b1
-        m += tmp  # m += (1 - b1) * (g - m)
-        v *= b2
-        np.multiply(g, 1.0 - b2, out=tmp)
-        tmp *= g
-        v += tmp  # v = b2 * v + (1 - b2) * g * g
-        step, bc2_sqrt = self._bias_corrections(nets.adam_t)
-        np.sqrt(v, out=tmp)
-        tmp /= bc2_sqrt
-        tmp += cfg.adam_eps  # sqrt(v) / sqrt(1 - b2**t) + eps
-        np.multiply(m, step, out=tmp2)
-        tmp2 /= tmp
-        nets.theta -= tmp2  # theta -= lr / (1 - b1**t) * m / denom
+        """torch.optim.Adam's update (betas 0.9/0.999) of every seed, in place, each with its own step count."""
+        self.backend.adam_step(nets)
 
     # ----------------------------------------------------------------- persistence
     def state_dict(self) -> list[dict]:
@@ -629,9 +436,7 @@ class GreedyPolicy:
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Raw observations (N, d) -> (N, A), or (d,) -> (A,)."""
         x = self.agent.inputs(obs)
-        nets = self.agent.nets
-        mats = nets.layout.views(nets.theta[self.i: self.i + 1])  # a stack of one
-        q = stacked_forward(mats, with_ones(np.atleast_2d(x).T[None]))[0].T
+        q = self.agent.backend.q_values(self.agent.nets.theta[self.i], np.atleast_2d(x))
         return q if x.ndim == 2 else q[0]
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:

@@ -25,6 +25,7 @@ while timing) shows it: about 1 on one thread. No timing assertions.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -33,15 +34,13 @@ import numpy as np
 import pytest
 
 from baselines.dqfd import DQfDConfig
+from dqfd_jax_backend import ONE_THREAD
 from test_training_speed import dqfd_rates  # pytest puts benchmarks/ on sys.path: the same module
 
 SEEDS = [1, 5, 10]
 UPDATES = 200  # per timed round
 BATCHES = 16  # distinct batches, cycled
 REFERENCE: dict[int, float] = {}  # env steps/s of the reference by S, this session
-
-ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-
 
 @pytest.fixture(scope="module")
 def jax():
@@ -213,18 +212,23 @@ def test_reference_is_the_learners_update(jax, cartpole_demos):
 
 @pytest.mark.parametrize("seeds", SEEDS)
 def test_dqfd_learner_vs_reference(benchmark, jax, seeds, cartpole_demos):
-    """The learner's benchmark, then the reference, at the same S; the ratio learner / reference."""
-    learner = [dqfd_rates(seeds, cartpole_demos)[0] for _ in range(3)]
-    learner_rate = sorted(learner)[1]
-    rate = time_reference(benchmark, jax, seeds)
-    benchmark.extra_info.update({"learner_env_steps_per_s": learner_rate, "learner_to_reference": learner_rate / rate})
+    """The learner's benchmark with each backend (the compiled default, the numpy reference), then the
+    reference, at the same S; the ratios learner / reference."""
+    rate = {b: sorted(dqfd_rates(seeds, cartpole_demos, b)[0] for _ in range(3))[1] for b in ("numba", "numpy")}
+    ref = time_reference(benchmark, jax, seeds)
+    benchmark.extra_info.update({"learner_env_steps_per_s": rate["numba"], "learner_to_reference": rate["numba"] / ref,
+                                 "numpy_learner_env_steps_per_s": rate["numpy"],
+                                 "numpy_learner_to_reference": rate["numpy"] / ref})
 
 
-def test_dqfd_block_in_run(benchmark, jax, tmp_path):
-    """A real 5-seed CartPole DQfD block through ``run_trial`` (records, checkpoints, policies written):
-    its env steps / block seconds, and the ratio to the reference at S = 5."""
+@pytest.mark.parametrize("backend", ["numba", "numpy", "jax"])
+def test_dqfd_block_in_run(benchmark, jax, tmp_path, backend):
+    """A real 5-seed CartPole DQfD block through ``run_trial`` (records, checkpoints, policies written)
+    with each backend of the update (``jax``: :mod:`dqfd_jax_backend` in the learner's seam): its env
+    steps / block seconds, and the ratio to the reference at S = 5 timed right after it."""
     import textwrap
 
+    from dqfd_jax_backend import install
     from suites.definition.registry import load_suite
     from suites.execution.runner import artifact_key, plan, prepare_artifacts
     from suites.execution.trial import make_spec, run_trial
@@ -243,15 +247,16 @@ def test_dqfd_block_in_run(benchmark, jax, tmp_path):
     the_plan = plan(load_suite("dqfd_cartpole", suite_file))
     artifacts = prepare_artifacts(the_plan, tmp_path / "run", log=lambda *_: None)
     t = the_plan.trials[0]
+    params = dict(t.params, backend="numpy" if backend == "jax" else backend)
     spec = make_spec(tmp_path / "run", "dqfd_cartpole", t.setting, t.method, list(range(seeds)), t.episodes,
-                     t.params, *artifacts[artifact_key(t)])
+                     params, *artifacts[artifact_key(t)])
     summary = {}
-    benchmark.pedantic(lambda: summary.update(run_trial(spec)), rounds=1, iterations=1)
+    with install() if backend == "jax" else contextlib.nullcontext():
+        benchmark.pedantic(lambda: summary.update(run_trial(spec)), rounds=1, iterations=1)
     rate = summary["env_steps"] / benchmark.stats.stats.median
     reference = time_reference_once(jax, seeds)  # right after the block: this machine's speed drifts
-    benchmark.extra_info.update({"seeds_per_block": seeds, "episodes": episodes, "env_steps": summary["env_steps"],
-                                 "in_run_env_steps_per_s": rate, "reference_env_steps_per_s": reference,
-                                 "in_run_to_reference": rate / reference})
+    benchmark.extra_info.update({"backend": backend, "seeds_per_block": seeds, "episodes": episodes,
+                                 "env_steps": summary["env_steps"], "in_run_env_steps_per_s": rate,
+                                 "reference_env_steps_per_s": reference, "in_run_to_reference": rate / reference})
     if seeds in REFERENCE:  # the reference of test_dqfd_learner_vs_reference, earlier in this session
         benchmark.extra_info["in_run_to_session_reference"] = rate / REFERENCE[seeds]
-

@@ -56,12 +56,12 @@ def test_ppo_block_throughput(benchmark, kind, seeds, module):
     record(benchmark, kind, seeds, rates)
 
 
-def dqfd_rates(seeds: int, demos) -> tuple[float, float]:
+def dqfd_rates(seeds: int, demos, backend: str = "numba") -> tuple[float, float]:
     """(env steps/s over DQFD_STEPS per seed after pre-training, pre-training seed-updates/s) of one
     DQfD block (also the learner's side of benchmarks/test_dqfd_reference.py)."""
     from baselines.dqfd import DQfD, DQfDConfig
 
-    agent = DQfD(4, 2, DQfDConfig(), seeds=list(range(seeds)), demos=demos)
+    agent = DQfD(4, 2, DQfDConfig(backend=backend), seeds=list(range(seeds)), demos=demos)
     t0 = time.perf_counter()
     agent.pretrain()
     pretrain = seeds * agent.config.pretrain_steps / (time.perf_counter() - t0)

@@ -298,6 +298,20 @@ def _run(args, suite) -> int:
         return 130
 
 
+def _dry_run_cpus(args) -> int | None:
+    """The CPUs a dry-run schedules on: ``--num-cpus``, else the cluster's at ``--address`` (asked),
+    else this machine's; one line on stderr when the cluster cannot be reached."""
+    if args.num_cpus is not None or not args.address:
+        return args.num_cpus
+    from suites.execution.raysession import RaySessionError, cluster_cpus
+
+    try:
+        return cluster_cpus(args.address)
+    except RaySessionError as exc:
+        print(f"{exc}; the schedule below is for this machine's {os.cpu_count()} CPUs", file=sys.stderr)
+        return None
+
+
 def _run_suite(args, suite) -> int:
     from suites.execution.runner import RunError, execute, new_run_dir, plan
 
@@ -325,6 +339,7 @@ def _run_suite(args, suite) -> int:
             adaptive = {**adaptive, "max_seeds": args.max_seeds}
         planned = check_options(adaptive["round_seeds"], adaptive["max_seeds"], adaptive["spending"])
         if args.dry_run:
+            args.num_cpus = _dry_run_cpus(args)
             print(f"--seeds auto: rounds at {planned} seeds ({adaptive['spending']} alpha spending); the first "
                   "round, then only the arms of undecided claims:")
             print(plan(suite, seeds=planned[0], episodes=episodes, smoke=smoke)
@@ -341,7 +356,7 @@ def _run_suite(args, suite) -> int:
     else:
         the_plan = plan(suite, seeds=seeds, episodes=episodes, smoke=smoke)
         if args.dry_run:
-            print(the_plan.describe(cpus=args.num_cpus, seeds_per_trial=args.seeds_per_trial))
+            print(the_plan.describe(cpus=_dry_run_cpus(args), seeds_per_trial=args.seeds_per_trial))
             return 0
         run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
         _warn_drift()
@@ -426,7 +441,7 @@ def cmd_calibrate(args) -> int:
     for name, row in result["rates"].items():
         print(f"  {name:<12} " + ", ".join(f"S = {s}: {r:,.0f}" for s, r in row.items()) + " env steps/s")
     print(f"  bc fit       {result['fit']['bc'] * 1000:.2f} ms per demonstration pair and seed")
-    print(f"{result['seconds']:.0f} s on {result['jobs']} CPU(s) ({result['cpu_model']}) -> {path}")
+    print(f"{result['seconds']:.0f} s on {result['jobs']} CPU(s) ({result['cpu_model']}: {result['cpu']}) -> {path}")
     print(f"the estimate now uses: {rates.load(cache).source}")
     return 0
 

@@ -83,3 +83,24 @@ def test_run_on_an_existing_cluster(cluster, tmp_path):
     assert "on 1 CPUs" in out.stdout  # the cluster's resources, not this machine's
     records = pd.read_parquet(tmp_path / "run" / "records.parquet")
     assert records["method"].nunique() == 4 and records["setting"].nunique() == 1
+
+
+@pytest.mark.slow
+def test_a_dry_run_on_a_cluster_schedules_on_its_cpus(cluster, tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path), RAY_AUTH_TOKEN_PATH=cluster["token"])
+    out = subprocess.run([sys.executable, "-m", "suites", "run", SUITE, "--seeds", "2", "--dry-run", "--address",
+                          cluster["address"]], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "schedule on 1 CPUs" in out.stdout and out.stderr == ""  # the head's one CPU, asked; not this machine's
+
+
+def test_a_dry_run_at_an_address_nobody_answers_says_so_in_one_line(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    out = subprocess.run([sys.executable, "-m", "suites", "run", SUITE, "--seeds", "2", "--dry-run", "--address",
+                          f"127.0.0.1:{free_port()}"], cwd=tmp_path, env={**env, "PYTHONPATH": str(ROOT)},
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.count("\n") == 1 and "cannot connect to a Ray cluster" in out.stderr
+    assert f"the schedule below is for this machine's {os.cpu_count()} CPUs" in out.stderr
+    assert f"schedule on {os.cpu_count()} CPUs" in out.stdout

@@ -1,5 +1,6 @@
-"""DQfD: loss pieces on hand-made numbers, replay bookkeeping, the numpy update against torch, learning,
-and the seed block (each seed's run independent of the seeds that share its block)."""
+"""DQfD: loss pieces on hand-made numbers, replay bookkeeping, both backends' update against torch and
+the compiled one against the numpy one, learning, and the seed block (each seed's run independent of
+the seeds that share its block)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from baselines.configs import DQFD_BACKENDS
 from baselines.dqfd import DQfD, DQfDConfig, double_q_target, margin_loss, stacked_forward
 from baselines.mlp import mlp
 from baselines.replay import (NStepAccumulator, NStepBuffer, PrioritizedReplay, Transition, demo_transitions,
@@ -16,6 +18,12 @@ from baselines.replay import (NStepAccumulator, NStepBuffer, PrioritizedReplay, 
 from suites.envs.vector import VectorCartPole
 
 ONE = np.array([0])  # the seed index of a one-seed replay
+
+
+@pytest.fixture(params=DQFD_BACKENDS)
+def backend(request) -> str:
+    """Each backend of the update in turn (the tests that hold for both)."""
+    return request.param
 
 
 # ----------------------------------------------------------------- helpers
@@ -67,7 +75,8 @@ def greedy_returns(policy, episodes: int, seed: int) -> list[float]:
 
 
 def run_block(demos, seeds, episodes=3, **cfg):
-    """Records per seed value (wall_time blanked) and the agent, after a short run on VectorCartPole."""
+    """Records per seed value (wall_time blanked) and the agent, after a short run on VectorCartPole
+    (``backend`` in ``cfg``, else the default)."""
     agent = DQfD(4, 2, DQfDConfig(**{"pretrain_steps": 60, "epsilon": 0.3, **cfg}), seeds=seeds, demos=demos)
     records: dict[int, list[dict]] = {s: [] for s in seeds}
     for i, rec in agent.learn(VectorCartPole(len(seeds)), episodes):
@@ -188,8 +197,9 @@ def test_double_q_target_hand_made():
     assert y == pytest.approx([1 + 0.9 * 20, 1 + 0.5 * 30])
 
 
-def test_learner_uses_online_argmax_and_target_value():
-    agent = DQfD(4, 2, DQfDConfig(lambda_n=0.0, lambda_e=0.0, gamma=0.9), seeds=[0, 1], demos=fake_demos(10))
+def test_learner_uses_online_argmax_and_target_value(backend):
+    agent = DQfD(4, 2, DQfDConfig(lambda_n=0.0, lambda_e=0.0, gamma=0.9, backend=backend), seeds=[0, 1],
+                 demos=fake_demos(10))
     nets = agent.nets
     for m in (nets.mats[2], nets.target_mats[2]):
         m[..., :-1] = 0.0  # W3 = 0: Q(s, .) = b3 in every state
@@ -206,8 +216,8 @@ def test_learner_uses_online_argmax_and_target_value():
 
 
 # ----------------------------------------------------------------- prioritized replay
-def test_priorities_updated_after_a_learning_step_with_demo_and_agent_bonus():
-    cfg = DQfDConfig(batch_size=64, buffer_size=100)
+def test_priorities_updated_after_a_learning_step_with_demo_and_agent_bonus(backend):
+    cfg = DQfDConfig(batch_size=64, buffer_size=100, backend=backend)
     agent = DQfD(4, 2, cfg, seeds=[1, 2], demos=fake_demos(20))
     rng = np.random.default_rng(0)
     for s in (0, 1):
@@ -269,14 +279,15 @@ def test_adding_more_rows_than_the_ring_holds_keeps_the_latest():
     assert replay.table[1, 0, 0] == 0 and replay.agent_size[1] == 1 and replay.agent_added[1] == 1
 
 
-def test_demonstrations_never_evicted_during_learning(cartpole_demos):
+def test_demonstrations_never_evicted_during_learning(cartpole_demos, backend):
     from suites.envs.cartpole import make_cartpole
 
     demos = SimpleNamespace(**{k: getattr(cartpole_demos, k)[:300] for k in
                                ("obs", "actions", "rewards", "next_obs", "terminated", "truncated")})
     demos.truncated = demos.truncated.copy()
     demos.truncated[-1] = True
-    agent = DQfD(4, 2, DQfDConfig(buffer_size=40, pretrain_steps=20, epsilon=0.5), seeds=[0], demos=demos)
+    agent = DQfD(4, 2, DQfDConfig(buffer_size=40, pretrain_steps=20, epsilon=0.5, backend=backend), seeds=[0],
+                 demos=demos)
     table = agent.replay.table[0, :300].copy()
     records = [r for _, r in agent.learn(make_cartpole(), 8)]  # one gymnasium env for a one-seed block
     assert records[-1].env_steps > 5 * 40
@@ -337,7 +348,7 @@ def test_replays_of_a_block_are_independent():
     assert not np.array_equal(idx1[0], idx2[0])
 
 
-# ----------------------------------------------------------------- the numpy update against torch
+# ----------------------------------------------------------------- the update against torch
 def torch_dqfd_loss(net, target, b, weights, cfg: DQfDConfig):
     """The DQfD loss written directly in torch (autograd does the gradient), for one seed's batch."""
     t = lambda a: torch.from_numpy(np.ascontiguousarray(a))
@@ -363,9 +374,9 @@ def replace_actions(demos, n_actions):
 
 
 @pytest.mark.parametrize("lambda_l2", [1e-5, 0.1])
-def test_numpy_gradient_matches_torch_autograd(lambda_l2):
+def test_gradient_matches_torch_autograd(lambda_l2, backend):
     """Each seed of a 3-seed block (different networks, batches, weights) against torch autograd."""
-    cfg = DQfDConfig(batch_size=48, lambda_l2=lambda_l2, n_step=3)
+    cfg = DQfDConfig(batch_size=48, lambda_l2=lambda_l2, n_step=3, backend=backend)
     agent = DQfD(4, 3, cfg, seeds=[2, 5, 11], demos=replace_actions(fake_demos(30), 3))
     rng = np.random.default_rng(5)
     for s in range(3):
@@ -391,9 +402,9 @@ def test_numpy_gradient_matches_torch_autograd(lambda_l2):
         assert np.abs(t_grad).max() > 1e-3
 
 
-def test_adam_step_matches_torch_adam():
+def test_adam_step_matches_torch_adam(backend):
     """Two seeds, each with its own step count (seed 1 starts two steps behind), against torch.optim.Adam."""
-    cfg = DQfDConfig(lr=3e-3)
+    cfg = DQfDConfig(lr=3e-3, backend=backend)
     agent = DQfD(4, 2, cfg, seeds=[0, 1], demos=fake_demos(10))
     nets = agent.nets
     refs = [torch.nn.Parameter(torch.from_numpy(agent.layout.to_torch(nets.theta[k]))) for k in (0, 1)]
@@ -423,8 +434,8 @@ def test_initial_networks_are_the_single_seed_ones():
         assert np.array_equal(agent.nets.target[k], agent.nets.theta[k])
 
 
-def test_policies_and_state_dict_round_trip():
-    agent = DQfD(4, 2, DQfDConfig(pretrain_steps=5), seeds=[0, 1, 2], demos=fake_demos(20))
+def test_policies_and_state_dict_round_trip(backend):
+    agent = DQfD(4, 2, DQfDConfig(pretrain_steps=5, backend=backend), seeds=[0, 1, 2], demos=fake_demos(20))
     agent.pretrain()
     x = np.random.default_rng(0).standard_normal((8, 4)).astype(np.float32)
     states = agent.state_dict()
@@ -440,7 +451,7 @@ def test_policies_and_state_dict_round_trip():
         assert policy.act(x[0]) == policy.act_batch(x)[0]
     obs = x[:3]
     assert [agent.policy(k).act(obs[k]) for k in range(3)] == list(agent.act_batch(obs))
-    other = DQfD(4, 2, DQfDConfig(), seeds=[7, 8, 9], demos=fake_demos(20))
+    other = DQfD(4, 2, DQfDConfig(backend=backend), seeds=[7, 8, 9], demos=fake_demos(20))
     other.load_state_dict(states)
     assert np.array_equal(other.nets.theta, agent.nets.theta) and np.array_equal(other.nets.target, agent.nets.target)
     assert np.array_equal(other.nets.adam_v, agent.nets.adam_v) and list(other.nets.adam_t) == [5, 5, 5]
@@ -450,12 +461,12 @@ def test_policies_and_state_dict_round_trip():
 
 
 # ----------------------------------------------------------------- whole runs on CartPole
-def test_same_seed_same_records(cartpole_demos):
-    a, agent_a = run_block(cartpole_demos, [3])
-    b, agent_b = run_block(cartpole_demos, [3])
+def test_same_seed_same_records(cartpole_demos, backend):
+    a, agent_a = run_block(cartpole_demos, [3], backend=backend)
+    b, agent_b = run_block(cartpole_demos, [3], backend=backend)
     assert a == b
     assert np.array_equal(agent_a.nets.theta, agent_b.nets.theta)
-    c, _ = run_block(cartpole_demos, [4])
+    c, _ = run_block(cartpole_demos, [4], backend=backend)
     assert c[4] != a[3]
 
 
@@ -479,17 +490,18 @@ def assert_seed_3_same_in_any_block(demos, episodes, **cfg):
     return runs
 
 
-def test_a_seed_runs_the_same_in_any_block(cartpole_demos):
+def test_a_seed_runs_the_same_in_any_block(cartpole_demos, backend):
     """With demonstrations; the agent part of the replay is small so that it wraps."""
-    runs = assert_seed_3_same_in_any_block(cartpole_demos, 4, buffer_size=150, target_update=50)
+    runs = assert_seed_3_same_in_any_block(cartpole_demos, 4, buffer_size=150, target_update=50, backend=backend)
     assert runs[(3,)][1].replay.agent_added[0] > 150  # the ring wrapped
 
 
-def test_a_seed_runs_the_same_in_any_block_without_demos():
+def test_a_seed_runs_the_same_in_any_block_without_demos(backend):
     """No demonstrations, updates every 2nd step once 40 transitions are in (seeds reach that at other
     steps, so part of a block updates alone), epsilon decay, gradient clipping."""
     runs = assert_seed_3_same_in_any_block(None, 3, learning_starts=40, train_freq=2, buffer_size=300,
-                                           epsilon_start=1.0, epsilon_decay_steps=100, max_grad_norm=0.5)
+                                           epsilon_start=1.0, epsilon_decay_steps=100, max_grad_norm=0.5,
+                                           backend=backend)
     agent = runs[(3,)][1]
     assert 0 < agent.nets.updates[0] < agent.replay.agent_added[0] / 2
 
@@ -556,10 +568,10 @@ def test_one_gymnasium_env_is_a_block_of_one(cartpole_demos):
         next(DQfD(4, 2, cfg, seeds=[5, 6], demos=cartpole_demos).learn(VectorCartPole(3), 1))
 
 
-def test_pretraining_then_short_run_learns(cartpole_demos):
-    # observed (seeds 0-9): after 800 pre-training updates the mean greedy return over 3 episodes is
-    # 274-479 (median ~390; 468 for seed 0); a random policy scores ~22. The bar is far below that.
-    agent = DQfD(4, 2, DQfDConfig(pretrain_steps=800), seeds=[0], demos=cartpole_demos)
+def test_pretraining_then_short_run_learns(cartpole_demos, backend):
+    # observed (numpy backend, seeds 0-9): after 800 pre-training updates the mean greedy return over 3
+    # episodes is 274-479 (median ~390; 468 for seed 0); a random policy scores ~22. The bar is far below that.
+    agent = DQfD(4, 2, DQfDConfig(pretrain_steps=800, backend=backend), seeds=[0], demos=cartpole_demos)
     assert np.mean(greedy_returns(agent.policy(0), 3, seed=123)) < 100  # the untrained net does not balance
     agent.pretrain()
     assert np.mean(greedy_returns(agent.policy(0), 3, seed=123)) > 150

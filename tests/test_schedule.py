@@ -110,7 +110,8 @@ def test_rates_interpolate_and_extrapolate_with_the_batching_gain():
 def fake_run(path, cpu="Test CPU 1", set_up=(0.5, 2.0), run_wall=20.0):
     """A finished run of two blocks, seeds 0-1 of cartpole/ppo and seed 0 of cartpole/expert, with
     clocks chosen by hand; ``set_up``: each block's seconds before its learner's clock (None: a run
-    from before the workers measured it)."""
+    from before the workers measured it). ``cpu``: its workers' CPU identity; every fake CPU has the
+    model name "Same Name"."""
     rows = []
     for seed in (0, 1):
         for e, (steps, wall) in enumerate([(100, 1.0), (250, 3.0), (400, 4.0 + seed)], start=1):
@@ -131,16 +132,18 @@ def fake_run(path, cpu="Test CPU 1", set_up=(0.5, 2.0), run_wall=20.0):
     ppo = {"name": "ppo", "learner": "ppo", "guide": "none", "eval_episodes": 10}
     expert = {"name": "expert", "learner": "expert", "guide": "none", "eval_episodes": 2}
     trials = {f"cartpole__ppo__seed{s}": {"block": "cartpole__ppo__seeds0-1", "setting": setting, "method": ppo,
-                                          "seed": s, "episodes": 3, "worker": {"cpu_model": cpu}}
+                                          "seed": s, "episodes": 3,
+                                          "worker": {"cpu_model": "Same Name", "cpu": cpu}}
               for s in (0, 1)}
     trials["cartpole__expert__seed0"] = {"block": "cartpole__expert__seeds0", "setting": setting, "method": expert,
-                                         "seed": 0, "episodes": 2, "worker": {"cpu_model": cpu}}
+                                         "seed": 0, "episodes": 2,
+                                         "worker": {"cpu_model": "Same Name", "cpu": cpu}}
     if set_up is not None:
         for entry in trials.values():
             entry["worker"]["set_up_s"] = set_up[entry["method"]["name"] == "expert"]
     manifest = {"run_format": runs.RUN_FORMAT, "status": "finished", "wall_time_s": run_wall,
                 "command": ["suites", "run", "normal", "--num-cpus", "2"],
-                "machine": {"cpu_model": cpu, "cpus": 8}, "plan": {"suite": "normal", "seeds": 2}, "trials": trials}
+                "machine": {"cpu_model": "Same Name", "cpus": 8}, "plan": {"suite": "normal", "seeds": 2}, "trials": trials}
     (path / "manifest.json").write_text(json.dumps(manifest))
     return path
 
@@ -155,14 +158,14 @@ def test_block_timings_read_a_runs_clocks(tmp_path):
     assert (expert.seeds, expert.kind, expert.env_steps, expert.seconds) == (1, "eval", 1000, 3.0)
     older = rates.block_timings(fake_run(tmp_path / "older", set_up=None)).set_index("block")
     assert older.loc["cartpole__ppo__seeds0-1", "seconds"] == 5.0 and older["set_up_seconds"].isna().all()
-    assert (ppo.run_cpus, ppo.run_seconds, ppo.cpu_model) == (2, 20.0, "Test CPU 1")
+    assert (ppo.run_cpus, ppo.run_seconds, ppo.cpu_model, ppo.cpu) == (2, 20.0, "Same Name", "Test CPU 1")
 
 
 def test_rates_come_from_calibration_then_published_timings_then_the_table(tmp_path):
     published = tmp_path / "published"
     (published / "normal-2").mkdir(parents=True)
     rates.block_timings(fake_run(tmp_path / "run")).to_csv(published / "normal-2" / "timings.csv", index=False)
-    from_run = rates.load(tmp_path / "no-cache", published, cpu_model="Test CPU 1")
+    from_run = rates.load(tmp_path / "no-cache", published, cpu="Test CPU 1")
     assert from_run.calibrated and "published normal-2" in from_run.source
     assert from_run.points["ppo"] == {2: pytest.approx(800 / 4.0)} and from_run.points["eval"] == {1: 1000.0}
     assert from_run.points["checkpoint"] == {10: pytest.approx(200.0)}
@@ -174,21 +177,43 @@ def test_rates_come_from_calibration_then_published_timings_then_the_table(tmp_p
     (older / "normal-old").mkdir(parents=True)
     rates.block_timings(fake_run(tmp_path / "old", set_up=None, run_wall=40.0)).to_csv(
         older / "normal-old" / "timings.csv", index=False)
-    assert rates.load(tmp_path / "no-cache", older, cpu_model="Test CPU 1").start_up == pytest.approx(35.0)
+    assert rates.load(tmp_path / "no-cache", older, cpu="Test CPU 1").start_up == pytest.approx(35.0)
     (older / "normal-2").mkdir()
     (older / "normal-2" / "timings.csv").write_bytes((published / "normal-2" / "timings.csv").read_bytes())
-    assert rates.load(tmp_path / "no-cache", older, cpu_model="Test CPU 1").start_up == pytest.approx(14.5)
-    elsewhere = rates.load(tmp_path / "no-cache", published, cpu_model="Other CPU")
-    assert not elsewhere.calibrated and "not this machine's CPU" in elsewhere.source
+    assert rates.load(tmp_path / "no-cache", older, cpu="Test CPU 1").start_up == pytest.approx(14.5)
+    elsewhere = rates.load(tmp_path / "no-cache", published, cpu="Other CPU")
+    assert not elsewhere.calibrated and elsewhere.source.startswith("UNCALIBRATED: rates of Same Name (Test CPU 1)")
+    assert "assumed 1.00x on this CPU (Other CPU)" in elsewhere.source
 
     cache = tmp_path / "cache"
     rates.write_cache(cache, {"rates": {"ppo": {"1": 50.0, "2": 100.0, "4": 150.0}}, "fit": {"bc": 0.002},
-                              "cpu_model": "Test CPU 1", "at": "now"})
-    calibrated = rates.load(cache, published, cpu_model="Test CPU 1")
+                              "cpu_model": "Same Name", "cpu": "Test CPU 1", "at": "now"})
+    calibrated = rates.load(cache, published, cpu="Test CPU 1")
     assert calibrated.source.startswith("calibrated on this machine") and calibrated.fit["bc"] == 0.002
     # the published run ran PPO at 200 steps/s at S = 2, twice the short timing: the curve doubles
     assert calibrated.rate("ppo", 4) == pytest.approx(300.0) and calibrated.rate("ppo", 1) == pytest.approx(100.0)
-    assert rates.load(cache, published, cpu_model="Other CPU").source == elsewhere.source  # not this machine's
+    assert rates.load(cache, published, cpu="Other CPU").source == elsewhere.source  # not this machine's
+
+
+def test_rates_of_a_cpu_with_the_same_name_and_another_identity_are_not_reused(tmp_path):
+    """Two CPUs sold under one model name ("AMD EPYC": a Zen 1 and a Zen 4) are other machines: neither
+    the calibration cache nor the published timings of one are the other's rates, and the estimate
+    says whose rates it assumes, at which factor."""
+    published = tmp_path / "published"
+    (published / "normal-2").mkdir(parents=True)
+    rates.block_timings(fake_run(tmp_path / "run", cpu="Zen 1 identity")).to_csv(published / "normal-2" / "timings.csv",
+                                                                                index=False)
+    cache = tmp_path / "cache"
+    rates.write_cache(cache, {"rates": {"ppo": {"1": 50.0}}, "fit": {}, "cpu_model": "Same Name", "cpu": "Zen 1 identity",
+                              "at": "then"})
+    mine = rates.load(cache, published, cpu="Zen 1 identity")
+    assert mine.calibrated and mine.source.startswith("calibrated on this machine")
+    other = rates.load(cache, published, cpu="Zen 4 identity")
+    # the published run's numbers (not the cache's), said to be another CPU's
+    assert not other.calibrated and other.points["ppo"] == {2: pytest.approx(800 / 4.0)}
+    assert other.source.startswith("UNCALIBRATED: rates of Same Name (Zen 1 identity)")
+    assert "assumed 1.00x on this CPU (Zen 4 identity)" in other.source
+    assert "calibrated" not in other.source
 
     nothing = rates.load(tmp_path / "no-cache", tmp_path / "no-published")
     assert not nothing.calibrated and nothing.source.startswith("UNCALIBRATED")
@@ -233,11 +258,11 @@ def test_a_runs_cache_dir_holds_the_calibration_its_dry_run_uses(tmp_path):
     import sys
     from pathlib import Path
 
-    from suites.execution.provenance import cpu_model
+    from suites.execution.provenance import cpu_identity, identity_key
 
     cache = tmp_path / "elsewhere"
     rates.write_cache(cache, {"rates": {"ppo": {"1": 50.0, "5": 100.0}}, "fit": {"bc": 0.002},
-                              "cpu_model": cpu_model(), "at": "the test's"})
+                              "cpu": identity_key(cpu_identity()), "at": "the test's"})
 
     def dry_run(*extra):
         out = subprocess.run([sys.executable, "-m", "suites", "run", "normal", "--dry-run", "--num-cpus", "2", *extra],
@@ -264,3 +289,24 @@ def test_an_episode_length_comes_from_the_nearest_measured_budget():
     assert source.length("cartpole", "cartpole", "ppo", 300) == 50.0  # 3x from 100, 3.3x from 1000
     assert source.length("cartpole", "cartpole", "ppo") == pytest.approx((50 * 500 + 300 * 5000 + 500 * 5000) / 10500)
     assert source.length("catcher", "catcher", "ppo", 300) is None
+
+
+def test_the_cpu_identity_names_the_kernels_torch_and_numpy_picked():
+    import torch
+    from threadpoolctl import threadpool_info
+
+    from suites.execution.provenance import cpu_identity, identity_key, vector_isa
+    from suites.store.machines import run_identity
+
+    me = cpu_identity()
+    assert me["torch"] == torch.backends.cpu.get_cpu_capability()  # derived from the flags, torch not needed
+    assert me["blas"] == next(p["architecture"] for p in threadpool_info() if p["user_api"] == "blas")
+    zen1 = {"avx", "avx2", "fma", "sse4_2"}  # a Zen 1's vector flags: no AVX-512
+    assert vector_isa(zen1) == "avx2" and vector_isa(zen1 | {"avx512f", "avx512bw", "avx512vl", "avx512dq"}) == "avx512"
+    assert vector_isa({"sse4_2"}) == "sse" and vector_isa(zen1 | {"avx512f"}) == "avx2"
+    # a run from before identities were recorded: what its manifest says, and it matches no machine
+    old = {"machine": {"cpu_model": me["name"]}, "compute": {"torch_cpu_capability": me["torch"], "thread_pools": [
+        {"user_api": "blas", "architecture": me["blas"]}]}}
+    assert run_identity(old)["torch"] == me["torch"] and identity_key(run_identity(old)) != identity_key(me)
+    assert "family ? model ?" in identity_key(run_identity(old))
+    assert run_identity({"machine": {"cpu": me}}) == me

@@ -30,6 +30,7 @@ from suites.definition.protocol import (EVAL_EPISODES, FINAL_EPISODES, JUMP_STAR
 from suites.definition.registry import extended, load_methods, load_tasks
 from suites.store.knowledge import load_knowledge
 from suites.store.phases import checkpoint_rows, fixed_policy_rows, noise_rows, training_rows
+from suites.store.machines import identity_label, run_cpus, run_identity
 from suites.store.runs import manifest_sha256, read_manifest, read_records
 
 
@@ -227,12 +228,13 @@ def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, m
         body.append([row_label, *cells])
     env = manifest.get("environment") or {}
     lines = [markdown_table(["setting", *(label(methods, m) for m in cols)], body)]
+    wall = int(round(float(manifest.get("wall_time_s") or 0)))
     lines += ["", f"Mean ± std over seeds {manifest.get('seeds')}; jump-start = first {JUMP_START_EPISODES} episodes, "
-              f"final = last {FINAL_EPISODES}. Run: `{run_command(manifest)}`, manifest sha256 "
+              f"final = last {FINAL_EPISODES}. Run: `{run_command(manifest)}`, {wall // 60}:{wall % 60:02d} wall "
+              f"on {run_cpus(manifest)} CPUs, manifest sha256 "
               f"`{manifest_hash[:16]}` (its commit and packages), lock sha256 "
               f"`{(env.get('lock_sha256') or '')[:16]}`, {len(env.get('differs') or {})} package(s) off the lock, "
-              f"on {(manifest.get('machine') or {}).get('cpu_model')} (torch kernels "
-              f"{(manifest.get('compute') or {}).get('torch_cpu_capability')})."]
+              f"on {identity_label(run_identity(manifest))}: its digits are that CPU's and kernels'."]
     return "\n".join(lines) + "\n"
 
 

@@ -13,7 +13,9 @@ import pandas as pd
 
 from suites.execution import rates as measured
 from suites.execution.cost import estimate_seconds
+from suites.execution.provenance import cpu_identity
 from suites.execution.schedule import order, simulate
+from suites.store.machines import identity_key, identity_label, run_identity
 from suites.store.runs import RunDirError, read_manifest
 
 
@@ -59,6 +61,8 @@ def estimate_vs_measured(run_dir: Path, source: measured.Rates | None = None, sh
     dry_run = simulate([dry[i] for i in order(dry)], cpus).makespan + source.start_up
     wall = float(manifest["wall_time_s"])
     lines = [f"{run_dir.name}: {len(rows)} blocks on {cpus} CPUs; rates {source.source}",
+             *([f"  (the run ran on {identity_label(run_identity(manifest))}; the rates are this machine's)"]
+               if identity_key(run_identity(manifest)) != identity_key(cpu_identity()) else []),
              f"  {'block':<52} {'estimate':>9} {'measured':>9} {'ratio':>6}"]
     for name, est, real in sorted(rows, key=lambda r: -r[2])[:shown]:
         lines.append(f"  {name:<52} {_clock(est):>9} {_clock(real):>9} {est / real if real else float('nan'):>6.2f}")

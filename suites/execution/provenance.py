@@ -18,11 +18,14 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
+from suites.store.machines import TORCH_KERNELS, identity_key  # noqa: F401 (re-exported beside cpu_identity)
+
 ROOT = Path(__file__).resolve().parent.parent.parent  # the checkout
 LOCK_PATH = ROOT / "requirements.lock"
 PROJECT = "rlbnk-suite"
 NOT_LOCKED = {"pip", PROJECT}  # the installer itself and this checkout
-PACKAGES = ["numpy", "scipy", "torch", "gymnasium", "pgmpy", "pandas", "pyarrow", "ray", "matplotlib", "seaborn"]
+PACKAGES = ["numpy", "scipy", "torch", "numba", "llvmlite", "gymnasium", "pgmpy", "pandas", "pyarrow", "ray", "matplotlib",
+            "seaborn"]
 
 
 def _norm(name: str) -> str:
@@ -91,14 +94,54 @@ def drift_warning(drift: dict, shown: int = 4) -> str | None:
             + more + "; results may differ from the committed ones (`pip install -c requirements.lock -e .` restores it)")
 
 
-def cpu_model() -> str:
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's fields of /proc/cpuinfo (empty where there is none)."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        text = Path("/proc/cpuinfo").read_text()
     except OSError:
-        pass
-    return platform.processor() or platform.machine()
+        return {}
+    fields = {}
+    for line in text.split("\n\n", 1)[0].splitlines():
+        key, sep, value = line.partition(":")
+        if sep:
+            fields[key.strip()] = value.strip()
+    return fields
+
+
+def cpu_model() -> str:
+    return _cpuinfo().get("model name") or platform.processor() or platform.machine()
+
+
+def vector_isa(flags: set[str]) -> str:
+    """The widest vector ISA the numeric kernels pick on a CPU with these /proc/cpuinfo flags: torch's
+    AVX512 kernels need avx512f, bw, vl and dq; its AVX2 ones avx2 and fma (as do OpenBLAS's)."""
+    if {"avx512f", "avx512bw", "avx512vl", "avx512dq"} <= flags:
+        return "avx512"
+    return "avx2" if {"avx2", "fma"} <= flags else "sse"
+
+
+def blas_kernel() -> str | None:
+    """The kernel family numpy's BLAS picked for this CPU (OpenBLAS's core type: Haswell, SkylakeX,
+    Zen...), from threadpoolctl; its library's name where it does not say."""
+    import numpy  # noqa: F401 (loads its BLAS, which threadpoolctl then finds)
+    from threadpoolctl import threadpool_info
+
+    for pool in threadpool_info():
+        if pool.get("user_api") == "blas":
+            return pool.get("architecture") or pool.get("internal_api")
+    return None
+
+
+def cpu_identity() -> dict:
+    """What sets this machine's speed and the last digits of its results: the CPU (vendor, family,
+    model, name), the vector ISA the kernels use, numpy's BLAS kernel and torch's (which follows the
+    ISA; torch is not imported for it). Rates and published timings are keyed by :func:`identity_key`."""
+    info = _cpuinfo()
+    isa = vector_isa(set(info.get("flags", "").split())) if info else platform.machine()
+    as_int = lambda v: int(v) if v and v.isdigit() else None  # noqa: E731
+    return {"vendor": info.get("vendor_id") or platform.machine(), "family": as_int(info.get("cpu family")),
+            "model": as_int(info.get("model")), "name": cpu_model(), "isa": isa, "blas": blas_kernel(),
+            "torch": TORCH_KERNELS.get(isa, "DEFAULT")}
 
 
 def compute_info() -> dict:
@@ -132,7 +175,7 @@ def environment_info() -> dict:
         "environment": package_drift(have=have),
         "git": git_info(),
         "machine": {"platform": platform.platform(), "processor": platform.machine(), "cpu_model": cpu_model(),
-                    "cpus": os.cpu_count(), "node": platform.node()},
+                    "cpu": cpu_identity(), "cpus": os.cpu_count(), "node": platform.node()},
         "compute": compute_info(),
     }
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from suites.definition.registry import CONFIG_DIR
 from suites.store import phases
+from suites.store.machines import run_cpus  # noqa: F401 (re-exported: a finished run's CPUs)
 from suites.store.runs import read_manifest, read_records
 
 if TYPE_CHECKING:  # annotations only: pandas is imported where frames are made
@@ -63,35 +64,28 @@ def _base(name: str) -> str:
 
 # ---------------------------------------------------------------- a finished run's blocks
 
-def run_cpus(manifest: dict) -> int:
-    """The CPUs a run's Ray had: its ``--num-cpus``, else the machine's."""
-    command = [str(a) for a in manifest.get("command") or []]
-    for i, arg in enumerate(command):
-        if arg == "--num-cpus" and i + 1 < len(command) and command[i + 1].isdigit():
-            return int(command[i + 1])
-        if arg.startswith("--num-cpus="):
-            return int(arg.split("=", 1)[1])
-    return int((manifest.get("machine") or {}).get("cpus") or 1)
-
-
 def block_timings(run_dir: Path) -> pd.DataFrame:
     """One row per block of a finished run: what it ran (block, setting, task, method, learner, kind,
     seeds = S, episodes per seed) and what that took: ``env_steps`` of training (a fixed policy: of its
     evaluation episodes), ``seconds`` (from the block's start in its worker to its last row), of which
     ``set_up_seconds`` (before the learner's clock starts: BC's fit, PPO-finetune's pre-training,
     loading), ``checkpoint_seconds`` (greedy checkpoints, ``checkpoint_steps``) and ``noise_seconds``;
-    ``learn_seconds`` is the rest. The run's CPUs and wall time (``run_cpus``, ``run_seconds``) and the
-    ``cpu_model`` repeat on every row, so the file is whole on its own.
+    ``learn_seconds`` is the rest. The run's CPUs and wall time (``run_cpus``, ``run_seconds``), the
+    ``cpu_model`` and the CPU identity (``cpu``: ``provenance.identity_key`` of the block's worker, or of
+    the run's machine) repeat on every row, so the file is whole on its own.
 
     The learner's clock is ``EpisodeRecord.wall_time``; the set-up comes from the worker's info. A
     run from before the worker measured it has ``set_up_seconds`` NaN and ``seconds`` on the learner's
     clock alone: its set-up is then in the run's start-up (:func:`start_up`)."""
     import pandas as pd  # in the functions that make frames: the command line's start-up stays without it
 
+    from suites.store.machines import identity_key, run_identity
+
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
     records = read_records(run_dir)
     machine = manifest.get("machine") or {}
+    run_cpu = identity_key(run_identity(manifest))
     by_block: dict[str, list[dict]] = {}
     for entry in (manifest.get("trials") or {}).values():
         if "block" in entry:
@@ -130,6 +124,7 @@ def block_timings(run_dir: Path) -> pd.DataFrame:
             "learn_seconds": max(clock - check_s - noise_s, 1e-9), "set_up_seconds": set_up,
             "mean_length": float(train["length"].mean() if trains else own["length"].mean()),
             "cpu_model": (first.get("worker") or {}).get("cpu_model") or machine.get("cpu_model", ""),
+            "cpu": (first.get("worker") or {}).get("cpu") or run_cpu,
             "run_cpus": run_cpus(manifest), "run_seconds": float(manifest.get("wall_time_s") or math.nan),
         })
     return pd.DataFrame(rows, columns=TIMING_COLUMNS)
@@ -137,7 +132,7 @@ def block_timings(run_dir: Path) -> pd.DataFrame:
 
 TIMING_COLUMNS = ["block", "setting", "task", "method", "learner", "kind", "seeds", "episodes", "env_steps",
                   "seconds", "checkpoint_steps", "checkpoint_seconds", "noise_steps", "noise_seconds",
-                  "learn_seconds", "set_up_seconds", "mean_length", "cpu_model", "run_cpus", "run_seconds"]
+                  "learn_seconds", "set_up_seconds", "mean_length", "cpu_model", "cpu", "run_cpus", "run_seconds"]
 
 
 def _checkpoint_seconds(train: pd.DataFrame, checks: pd.DataFrame) -> float:
@@ -220,10 +215,19 @@ def fallback_lengths() -> dict[tuple[str, str], float]:
 
 
 def published_timings(root: Path = PUBLISHED) -> pd.DataFrame:
+    """Every published run's ``timings.csv``, with its run's name; a file from before the CPU identity
+    was recorded gets its run's (``provenance.run_identity``: the parts its manifest has)."""
     import pandas as pd
 
-    files = sorted(Path(root).glob(f"*/{TIMINGS_FILE}"))
-    frames = [pd.read_csv(f).assign(run=f.parent.name) for f in files]
+    from suites.store.machines import identity_key, run_identity
+
+    frames = []
+    for f in sorted(Path(root).glob(f"*/{TIMINGS_FILE}")):
+        frame = pd.read_csv(f).assign(run=f.parent.name)
+        if "cpu" not in frame:
+            manifest = read_manifest(f.parent) if (f.parent / "manifest.json").exists() else {}
+            frame["cpu"] = identity_key(run_identity(manifest))
+        frames.append(frame)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=[*TIMING_COLUMNS, "run"])
 
 
@@ -311,41 +315,47 @@ def default_cache() -> Path:
     return DEFAULT_CACHE
 
 
-def load(cache_dir: Path | None = None, published: Path = PUBLISHED, cpu_model: str | None = None) -> Rates:
-    """The rates the estimate uses now (see the module's docstring for the order)."""
-    from suites.execution.provenance import cpu_model as this_cpu
+def load(cache_dir: Path | None = None, published: Path = PUBLISHED, cpu: str | None = None) -> Rates:
+    """The rates the estimate uses now (see the module's docstring for the order). ``cpu``: this
+    machine's identity (``provenance.identity_key``); only a cache and published runs of the same
+    identity count as this machine's. Another CPU's rates, even under the same model name, are used
+    only as an estimate that says so (UNCALIBRATED, and the factor it assumes)."""
+    from suites.execution.provenance import cpu_identity, identity_key
 
-    here = cpu_model or this_cpu()
+    here = cpu or identity_key(cpu_identity())
     cache = read_cache(cache_dir if cache_dir is not None else default_cache())
-    if cache is not None and cache.get("cpu_model") != here:
-        cache = None  # a shared cache folder calibrated on another machine type
+    if cache is not None and cache.get("cpu") != here:
+        cache = None  # a shared cache folder calibrated on another CPU
     timings = published_timings(published)
+    same = timings[timings["cpu"] == here]
     table = _table_points()
     table_fit = {k: float(v) for k, v in fallback_table().get("fit", {}).items()}
     lengths = {**fallback_lengths(), **measured_lengths(timings)}
-    at_budget, gap = budget_lengths(timings), start_up(timings)
-    runs = ", ".join(sorted(set(timings["run"]))) if not timings.empty else ""
-    measured = measured_points(timings)
+    at_budget, gap = budget_lengths(timings), start_up(same if not same.empty else timings)
+    runs = lambda t: ", ".join(sorted(set(t["run"])))  # noqa: E731
     if cache is not None:
         points = {name: {int(k): float(v) for k, v in row.items()} for name, row in cache["rates"].items()}
-        same = timings[timings["cpu_model"] == here]
         scale = in_run_scale(points, measured_points(same)) if not same.empty else {}
         # the calibration is CartPole's; a task the published run measured keeps its in-run ratio to it
         tasks = {name: points.get(name.split("@")[0]) or points.get(_base(name.split("@")[0])) for name in scale}
         scaled = {name: {s: r * scale.get(name, 1.0) for s, r in row.items()} for name, row in points.items()}
         scaled.update({name: {s: r * scale[name] for s, r in curve.items()} for name, curve in tasks.items()
                        if "@" in name and curve})
-        note = (f", scaled to in-run speed by the published {', '.join(sorted(set(same['run'])))}" if scale
-                else " (no published run on this CPU model: short timings, a full run may be slower)")
+        note = (f", scaled to in-run speed by the published {runs(same)}" if scale
+                else " (no published run on this CPU: short timings, a full run may be slower)")
         return Rates(f"calibrated on this machine ({cache.get('at', '?')}, `suites calibrate`){note}", True,
                      scaled, points, {**table_fit, **cache.get("fit", {})}, lengths, gap, at_budget)
+    hint = f"assumed 1.00x on this CPU ({here}); `python -m suites calibrate` (about a minute) measures its own"
+    if not same.empty and measured_points(same):
+        return Rates(f"measured in the published {runs(same)} on this CPU, {same['cpu_model'].iloc[0]} ({here})", True,
+                     {**table, **measured_points(same)}, table, table_fit, lengths, gap, at_budget)
+    measured = measured_points(timings)
     if measured:
-        cpus = sorted(set(timings["cpu_model"].astype(str)))
-        other = "" if here in cpus else f"; not this machine's CPU ({here}): run `python -m suites calibrate`"
-        return Rates(f"measured in the published {runs} on {', '.join(cpus)}{other}", here in cpus,
-                     {**table, **measured}, table, table_fit, lengths, gap, at_budget)
-    return Rates("UNCALIBRATED: suites/config/costs.toml, rates of another machine type; run `python -m suites "
-                 "calibrate` for this machine's", False, table, table, table_fit, lengths, 0.0)
+        others = sorted({f"{name} ({key})" for name, key in zip(timings["cpu_model"].astype(str), timings["cpu"])})
+        return Rates(f"UNCALIBRATED: rates of {'; '.join(others)} measured in the published {runs(timings)}, "
+                     + hint, False, {**table, **measured}, table, table_fit, lengths, gap, at_budget)
+    return Rates("UNCALIBRATED: suites/config/costs.toml, rates of another machine type, " + hint, False, table,
+                 table, table_fit, lengths, 0.0)
 
 
 def in_run_scale(calibrated: dict[str, dict[int, float]], in_run: dict[str, dict[int, float]]) -> dict[str, float]:

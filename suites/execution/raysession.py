@@ -142,6 +142,18 @@ def start(num_cpus: int | None = None, address: str | None = None, runtime_env: 
             "token_auth": bool(authentication_utils.is_token_auth_enabled())}
 
 
+def cluster_cpus(address: str) -> int:
+    """The CPUs of the Ray cluster at ``address`` (what a dry-run schedules on); RaySessionError, one
+    line, when it cannot be reached."""
+    start(address=address)
+    import ray
+
+    try:
+        return int(ray.cluster_resources().get("CPU", 0))
+    finally:
+        ray.shutdown()
+
+
 def _quiet_loggers() -> None:
     """Ray Tune logs every trial error with its traceback; the runner prints one line per event instead
     and keeps the traceback in ``trials/<id>.error``."""

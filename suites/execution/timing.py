@@ -5,7 +5,8 @@ checkpoint, at a few seeds per block S, each through the learner's own code on C
 games' experts, and BC's fit per demonstration pair; about a minute in all. The same timings run at
 once on every CPU this process may use (one torch thread each), because a run keeps every core busy
 and a core beside busy ones is slower (memory traffic). The rates, medians over those copies, go to
-``<cache>/rates.json`` with the CPU model (:mod:`suites.execution.rates` reads them).
+``<cache>/rates.json`` with the CPU's identity (``provenance.identity_key``; :mod:`suites.execution.rates`
+reads them only on a machine of the same identity).
 """
 
 from __future__ import annotations
@@ -127,7 +128,7 @@ def usable_cpus() -> int:
 
 def calibrate(jobs: int | None = None, log=print) -> dict:
     """Every timing, on ``jobs`` processes at once (default: the usable CPUs); the median of each."""
-    from suites.execution.provenance import cpu_model
+    from suites.execution.provenance import cpu_identity, cpu_model, identity_key
 
     jobs = jobs or usable_cpus()
     log(f"calibrate: timing ppo, ppo with each guide, dqfd, evaluation, checkpoints and bc's fit on {jobs} "
@@ -141,5 +142,5 @@ def calibrate(jobs: int | None = None, log=print) -> dict:
     rates = {name: {str(s): statistics.median(c["rates"][name][s] for c in copies) for s in row}
              for name, row in copies[0]["rates"].items()}
     fit = {name: statistics.median(c["fit"][name] for c in copies) for name in copies[0]["fit"]}
-    return {"rates": rates, "fit": fit, "cpu_model": cpu_model(), "jobs": jobs,
+    return {"rates": rates, "fit": fit, "cpu_model": cpu_model(), "cpu": identity_key(cpu_identity()), "jobs": jobs,
             "seconds": round(time.perf_counter() - began, 1), "at": time.strftime("%Y-%m-%d %H:%M")}

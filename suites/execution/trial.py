@@ -324,9 +324,10 @@ def noise_rows(spec: dict, seed: int, task, policy, after_episode: int, start: f
 
 def worker_info() -> dict:
     """Where this trial ran: on a cluster the nodes may differ in CPU and threads."""
-    from suites.execution.provenance import compute_info, cpu_model
+    from suites.execution.provenance import compute_info, cpu_identity, cpu_model, identity_key
 
-    return {"node": platform.node(), "pid": os.getpid(), "cpu_model": cpu_model(), **compute_info()}
+    return {"node": platform.node(), "pid": os.getpid(), "cpu_model": cpu_model(),
+            "cpu": identity_key(cpu_identity()), **compute_info()}
 
 
 def _seed_frame(spec: dict, seed: int, rows: list[dict], env: str) -> pd.DataFrame:

@@ -39,6 +39,12 @@ def _catalogue() -> str:
     return catalogue(load_claims())
 
 
+def _rates() -> str:
+    from suites.pages.results import rates_block
+
+    return rates_block(PUBLISHED)
+
+
 def _headline() -> str:
     from suites.pages.results import headline_block
 
@@ -46,7 +52,8 @@ def _headline() -> str:
 
 
 PAGES = {"docs/cli.md": _cli, "docs/results.md": _results}  # whole files
-BLOCKS = {("docs/claims.md", "claims-catalogue"): _catalogue, ("README.md", "results"): _headline}
+BLOCKS = {("docs/claims.md", "claims-catalogue"): _catalogue, ("README.md", "results"): _headline,
+          ("docs/performance.md", "rates"): _rates}
 
 
 def _with_block(text: str, name: str, body: str, page: str) -> str:

@@ -9,6 +9,7 @@ import pandas as pd
 
 from suites.analysis.claims.results import VERDICTS
 from suites.analysis.report import run_command
+from suites.store.machines import identity_label, run_identity
 
 
 def published_runs(published: Path) -> list[Path]:
@@ -30,6 +31,26 @@ def headline_block(published: Path) -> str:
     if not runs:
         return "No run is published yet (`python -m suites publish RUN_DIR`).\n"
     return (runs[0] / "report" / "headline.md").read_text()
+
+
+def rates_block(published: Path) -> str:
+    """docs/performance.md's block: per CPU identity, each kind's env steps/s per block of S seeds in the
+    published runs' block clocks (learning seconds), which the dry-run's estimate reads on that CPU."""
+    from suites.execution.rates import measured_points, published_timings
+
+    timings = published_timings(published)
+    if timings.empty:
+        return "No published run has block clocks yet.\n"
+    lines = []
+    for cpu, rows in timings.groupby("cpu", sort=True):
+        points = measured_points(rows)
+        sizes = sorted({s for row in points.values() for s in row})
+        lines += [f"{rows['cpu_model'].iloc[0]} ({cpu}), from the published {', '.join(sorted(set(rows['run'])))}:", "",
+                  "| kind | " + " | ".join(f"S = {s}" for s in sizes) + " |", "|---|" + "---|" * len(sizes)]
+        lines += [f"| {kind} | " + " | ".join(f"{points[kind][s]:,.0f}" if s in points[kind] else "" for s in sizes)
+                  + " |" for kind in sorted(points)]
+        lines.append("")
+    return "\n".join(lines)
 
 
 def _number(x) -> str:
@@ -81,9 +102,8 @@ def results_page(published: Path, root: Path) -> str:
                   f"- Code: commit `{git.get('commit')}`" + (" with uncommitted changes" if git.get("dirty") else "")
                   + f"; lock sha256 `{(env.get('lock_sha256') or '')[:16]}`, "
                   f"{len(env.get('differs') or {})} package(s) off the lock.",
-                  f"- Machine: {machine.get('cpu_model')}, {machine.get('cpus')} CPUs, torch kernels "
-                  f"{(m.get('compute') or {}).get('torch_cpu_capability')}; started {m.get('started')}, "
-                  f"wall time {m.get('wall_time_s')} s.",
+                  f"- Machine: {identity_label(run_identity(m))}, {machine.get('cpus')} CPUs; started "
+                  f"{m.get('started')}, wall time {m.get('wall_time_s')} s.",
                   f"- Report: [{rel}/report/report.md](../{rel}/report/report.md).", ""]
         headline = folder / "report" / "headline.md"
         if headline.exists():
