@@ -71,6 +71,11 @@ def time_learners(_job: int = 0) -> dict:
     from suites.experts import load_expert
 
     set_torch_threads()
+    # one BLAS and OpenMP thread, as in a run's workers (Ray sets OMP_NUM_THREADS=1 there): copies timed
+    # side by side with two BLAS threads each ran PPO at a third of its in-run rate on 2 CPUs
+    from threadpoolctl import threadpool_limits
+
+    limits = threadpool_limits(limits=1)  # noqa: F841 (held while the timings run)
     demos = _demos()
     module = KnowledgeModule.fit(Abstraction(["x", "x_dot", "theta", "theta_dot"], [0.15, 0.8, 0.06, 0.0]),
                                  demos.obs, demos.actions, 2)
