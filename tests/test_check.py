@@ -99,3 +99,15 @@ def test_checkpoint_time_leaves_the_blocks_learning_clock():
     records = pd.concat([rows(0, [1.0, 2.0, 3.5], {2: 2.5}), rows(1, [1.0, 2.0, 3.0], {2: 2.25, 3: 4.0})])
     block_of = {("ppo", 0): "b", ("ppo", 1): "b"}
     assert checkpoint_seconds(records, "s", block_of, {"b": 3.5}) == {"b": 0.75}
+
+
+def test_speed_is_judged_only_on_the_references_cpu_identity():
+    """Another CPU runs learners and the calibration workload at other ratios: there the floor is not
+    judged (and says so); the returns still are."""
+    ref = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [20000, 20000, 20000], [40, 40, 40])
+    slow = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [7000, 8000, 7500], [40, 41, 39])
+    out = {c.metric: c for c in compare(slow, ref, other_cpu="AuthenticAMD family 25 model 17, AVX-512")}
+    assert out["relative_speed"].passed and out["relative_speed"].line().startswith("skip g/ppo relative_speed")
+    assert "another CPU (AuthenticAMD family 25 model 17, AVX-512" in out["relative_speed"].line()
+    broken = frame("ppo", [5.0, 6.0, 5.5], [300.0, 350.0, 320.0], [20000, 20000, 20000], [40, 40, 40])
+    assert not {c.metric: c for c in compare(broken, ref, other_cpu="another")}["jump_start"].passed

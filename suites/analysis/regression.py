@@ -8,7 +8,9 @@ per method:
      wall time, less the time its greedy evaluation checkpoints took) divided by the rate of a fixed calibration workload (``suites.execution.calibration``)
      timed in the same worker just before and after it. The median relative speed must stay above
      ``floor`` x the reference's. A machine that is slower or busy slows the calibration alike, so
-     only the learner's own slowdown fails it.
+     only the learner's own slowdown fails it. Only on the reference's CPU identity, though: another
+     CPU runs the learners and the workload at other ratios (a Zen 4 ran PPO's relative speed at 1.8x
+     an Intel Xeon's, DQfD's at 2.4x), so there the floor is reported as not checked.
 
 ``python -m suites check`` (:mod:`suites.check`) runs the suites, then :func:`judge` compares.
 """
@@ -26,6 +28,7 @@ from scipy import stats
 
 from suites.analysis.metrics import per_seed_metrics
 from suites.definition.registry import CONFIG_DIR, load_suite, load_tasks
+from suites.store.machines import identity_key, run_identity
 from suites.store.phases import checkpoint_rows, training_rows
 from suites.store.runs import read_manifest, read_records, trial_id, trial_info
 
@@ -47,9 +50,14 @@ class Comparison:
     bound: float  # one-sided upper bound of new - reference (metrics) or the new/ref ratio (throughput)
     limit: float
     passed: bool
+    other_cpu: str = ""  # the reference's CPU identity, where it is not this machine's (speed not judged)
 
     def line(self) -> str:
         verdict = "ok  " if self.passed else "FAIL"
+        if self.metric == "relative_speed" and self.other_cpu:
+            return (f"skip {self.setting}/{self.method} {self.metric}: {self.new:,.0f} env steps per calibration unit; "
+                    f"not judged, the reference ran on another CPU ({self.other_cpu}; `check --update` on this "
+                    "machine type makes one)")
         if self.metric == "relative_speed":
             return (f"{verdict} {self.setting}/{self.method} {self.metric}: {self.new:,.0f} vs reference "
                     f"{self.reference:,.0f} env steps per calibration unit (ratio {self.bound:.2f}, "
@@ -70,9 +78,10 @@ def welch_upper_bound(new: np.ndarray, ref: np.ndarray, alpha: float = ALPHA) ->
     return diff + float(stats.t.ppf(1 - alpha, df)) * se
 
 
-def compare(new: pd.DataFrame, ref: pd.DataFrame, margin: float = MARGIN,
-            floor: float = THROUGHPUT_FLOOR) -> list[Comparison]:
-    """Per (setting, method): non-inferiority of each metric and the throughput floor."""
+def compare(new: pd.DataFrame, ref: pd.DataFrame, margin: float = MARGIN, floor: float = THROUGHPUT_FLOOR,
+            other_cpu: str = "") -> list[Comparison]:
+    """Per (setting, method): non-inferiority of each metric and the throughput floor (not judged when
+    ``other_cpu`` names the reference's CPU identity: it is not this machine's)."""
     out = []
     for (setting, method), r in ref.groupby(["setting", "method"], sort=True):
         n = new[(new["setting"] == setting) & (new["method"] == method)]
@@ -87,7 +96,8 @@ def compare(new: pd.DataFrame, ref: pd.DataFrame, margin: float = MARGIN,
                                   bound >= limit))
         ratio = float(n["relative_speed"].median() / r["relative_speed"].median())
         out.append(Comparison(setting, method, "relative_speed", float(r["relative_speed"].median()),
-                              float(n["relative_speed"].median()), ratio, floor, ratio >= floor))
+                              float(n["relative_speed"].median()), ratio, floor, ratio >= floor or bool(other_cpu),
+                              other_cpu))
     return out
 
 
@@ -157,8 +167,10 @@ def judge(run_dir: Path, update: bool = False, log=print) -> int:
     if not ref_file.exists():
         log(f"FAIL no reference at {ref_file}: run `python -m suites check --update` once and commit it")
         return 1
+    made_on = identity_key(run_identity(json.loads((REFERENCE_DIR / "gate.json").read_text())))
+    here = identity_key(run_identity(read_manifest(run_dir)))
     try:
-        results = compare(new, pd.read_csv(ref_file))
+        results = compare(new, pd.read_csv(ref_file), other_cpu="" if made_on == here else made_on)
     except (ValueError, KeyError) as exc:  # pandas' parser errors are ValueErrors; a missing column a KeyError
         log(f"FAIL the reference {ref_file} is unreadable ({type(exc).__name__}: {exc}); "
             "`python -m suites check --update` rewrites it")

@@ -453,6 +453,11 @@ def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, 
     progress = _Progress(todo, log, retries, on_retry, slots=cpus)
     seeds = sum(len(spec["seeds"]) for spec in todo)
     log(f"running {len(todo)} blocks ({seeds} trials) on {cpus} CPUs -> {run_dir}")
+    from suites.execution import rates
+
+    source = rates.current()
+    if not source.calibrated:  # the ETA's rates are another CPU's until blocks finish and correct them
+        log(f"      ETA: {source.source}")
     inbox = channel.Inbox(run_dir, cache)
     fitted = False
     try:
