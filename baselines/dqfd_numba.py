@@ -480,7 +480,8 @@ class NumbaBackend:
         w = self._work_for(bsz, replay.n_blocks, replay.block)
         args = (nets.theta, nets.target, nets.grad, nets.adam_m, nets.adam_v, nets.adam_t, nets.updates, sid,
                 replay.table, replay.leaf, replay.block_sum, replay.priority, replay.max_priority, replay.size(),
-                replay.n_demo, replay.block, u, np.asarray(beta, dtype=np.float64), self.hp, *self._dims, w)
+                replay.n_demo, replay.block, np.ascontiguousarray(u), np.asarray(beta, dtype=np.float64), self.hp,
+                *self._dims, w)  # u contiguous: one compiled signature (learn passes a strided view)
         if not report:
             train(*args)
             return None
@@ -507,3 +508,26 @@ class NumbaBackend:
     def adam_step(self, nets) -> None:
         """torch.optim.Adam's step of every seed of ``nets``, each with its own step count."""
         adam(nets.theta, nets.grad, nets.adam_m, nets.adam_v, nets.adam_t, self.hp)
+
+
+def warm_up() -> None:
+    """Compile every kernel with the argument types the learner passes, or load them from numba's
+    cache (about a second). A run calls it once in its driver before its workers start, so that they
+    load the kernels instead of each compiling them at the same time (about 20 s of CPU each)."""
+    from types import SimpleNamespace
+
+    from baselines.configs import DQfDConfig
+    from baselines.replay import PrioritizedReplay, row_width
+
+    cfg, d, h, n_act, bsz = DQfDConfig(), 2, 4, 2, 4  # the sizes do not enter the types
+    backend = NumbaBackend(cfg, SimpleNamespace(obs_dim=d, hidden=h, n_actions=n_act))
+    size = h * (d + 1) + h * (h + 1) + n_act * (h + 1)
+    f = np.float32
+    nets = SimpleNamespace(theta=np.full((1, size), 0.1, f), target=np.full((1, size), 0.1, f),
+                           grad=np.zeros((1, size), f), adam_m=np.zeros((1, size), f), adam_v=np.zeros((1, size), f),
+                           adam_t=np.zeros(1, np.int64), updates=np.zeros(1, np.int64))
+    replay = PrioritizedReplay(1, d, [], agent_capacity=8, alpha=cfg.alpha, eps_a=cfg.eps_a, eps_d=cfg.eps_d, block=4)
+    replay.add(np.zeros(4, np.int64), np.ones((4, row_width(d)), f))
+    backend.train_step(nets, replay, np.arange(1), np.full((1, bsz), 0.5), np.full(1, 0.6))
+    backend.greedy(nets, np.zeros((1, d), f))
+    backend.q_values(nets.theta[0], np.zeros((3, d), f))

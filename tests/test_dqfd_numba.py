@@ -107,3 +107,16 @@ def test_every_blas_the_update_uses_runs_one_thread():
 def test_an_unknown_backend_is_refused():
     with pytest.raises(ValueError, match="backend"):
         DQfDConfig(backend="jax")
+
+
+def test_the_warm_up_compiles_the_signatures_the_learner_calls():
+    """After ``warm_up`` a learner's first update, action and Q values compile nothing new: what a
+    run's driver compiles once is what its workers load."""
+    K.warm_up()
+    before = {f: len(getattr(K, f).signatures) for f in ("train", "act", "q_values", "sample", "loss_and_grad")}
+    agent = filled("numba")
+    u = np.random.default_rng(0).random((3, 66))[:, 2:]  # a strided view, as learn passes
+    agent.backend.train_step(agent.nets, agent.replay, np.arange(3), u, np.full(3, 0.6))
+    agent.act_batch(np.zeros((3, 4), np.float32))
+    agent.policy(1).q_values(np.zeros((5, 4), np.float32))
+    assert {f: len(getattr(K, f).signatures) for f in before} == before

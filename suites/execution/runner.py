@@ -440,6 +440,20 @@ def pretrained_names(specs: list[dict]) -> list[str]:
             if spec["method"]["learner"] == "ppo_finetune" for seed in spec["seeds"]]
 
 
+def compile_dqfd(specs: list[dict], log=print) -> None:
+    """Compile DQfD's update here once (numba; or load it from its cache) when a block runs it, before
+    the local workers start: they then load it instead of each compiling it at once. (A cluster's
+    nodes compile their own: the package reaches them at another path.)"""
+    if not any(s["method"]["learner"] == "dqfd" and s["params"].get("backend", "numba") == "numba" for s in specs):
+        return
+    from baselines.dqfd_numba import warm_up
+
+    began = time.perf_counter()
+    warm_up()
+    if time.perf_counter() - began > 5:
+        log(f"compiled DQfD's update in {time.perf_counter() - began:.0f} s (numba's cache keeps it for later runs)")
+
+
 def run_under_tune(todo: list[dict], run_dir: Path, retries: int, attempt: int, log=print,
                    on_retry=lambda entry: None, cache: Path | None = None) -> None:
     """Schedule the specs on the Ray of this process, one CPU each; ``on_retry`` gets each retry
@@ -539,6 +553,8 @@ def _execute(the_plan: Plan, run_dir: Path, num_cpus: int | None, address: str |
             manifest.resumed(done_before, [t.id for group in todo for t in group])
             log(f"resuming: {len(done_before)} finished trials kept, {sum(map(len, todo))} to run")
         if specs:
+            if address is None:
+                compile_dqfd(specs, log)
             run_under_tune(specs, run_dir, retries, manifest.resumes, log, on_retry=manifest.retried, cache=cache)
     except KeyboardInterrupt:  # Ctrl-C: not a failure; the seeds with records are kept for --resume
         if manifest is None:
