@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-TIMEOUT_MODES = ("bootstrap", "terminal")
-DQFD_BACKENDS = ("numba", "numpy")  # DQfD's update: compiled (baselines/dqfd_numba.py) or the numpy reference  # PPO at a time limit: bootstrap V(s') or treat it as terminal
+TIMEOUT_MODES = ("bootstrap", "terminal")  # PPO at a time limit: bootstrap V(s') or treat it as terminal
+DQFD_BACKENDS = ("numba", "numpy")  # DQfD's update: compiled (baselines/dqfd_numba.py) or the numpy reference
+# a stored knowledge step's old log-probability (store_knowledge_steps): log Q, or Q itself as the authors' script
+KNOWLEDGE_LOGPROBS = ("log", "raw")
 
 
 @dataclass
@@ -28,11 +30,14 @@ class PPOConfig:
     entropy_coef: float = 0.01
     timeout: str = "bootstrap"
     store_knowledge_steps: bool = False
+    knowledge_logprob: str = "log"  # "raw": the network's probability Q in the log-prob slot (ratio pi / e^Q)
     adam_eps: float = 1e-8  # torch.optim.Adam's default, which PPO-PyTorch keeps
 
     def __post_init__(self) -> None:
         if self.timeout not in TIMEOUT_MODES:
             raise ValueError(f"timeout must be one of {TIMEOUT_MODES}, got {self.timeout!r}")
+        if self.knowledge_logprob not in KNOWLEDGE_LOGPROBS:
+            raise ValueError(f"knowledge_logprob must be one of {KNOWLEDGE_LOGPROBS}, got {self.knowledge_logprob!r}")
         checks = {"lr": self.lr > 0, "gamma": 0 < self.gamma <= 1, "eps_clip": 0 < self.eps_clip < 1,
                   "k_epochs": self.k_epochs >= 1, "update_timestep": self.update_timestep >= 1,
                   "hidden": self.hidden >= 1, "beta1": 0 <= self.beta1 < 1, "beta2": 0 <= self.beta2 < 1}

@@ -34,8 +34,11 @@ A *guide* (see ``rlbnk.policies``) can change what the actor sees (``augment_bat
 and take decisions itself (``advise_batch``, RLBNK-switch). Steps the guide decided are not trained
 on (the paper's Algorithm 2 lines 10-11), but their rewards still count in the returns of the refine
 steps before them, because the returns are computed over the whole trajectory before the guide's
-steps are masked out. ``store_knowledge_steps=True`` is the authors' script instead: guide steps are
-trained on too, with the guide's confidence as their old probability.
+steps are masked out. ``store_knowledge_steps=True`` trains on guide steps too, with the guide's
+confidence Q of its action as their old policy: ``knowledge_logprob="log"`` stores log Q (the ratio is
+pi(a|s) / Q), ``"raw"`` stores Q itself in the log-probability slot, as the authors' script does (the
+ratio is pi / e^Q <= 1 / e^0.8 = 0.45 where the guide acts, so the clipped loss moves pi toward the
+guide's action only where the advantage is positive). See :func:`old_log_prob`.
 
 ``obs_scale`` (a :class:`baselines.obs_scale.ObsScale`, off by default) rescales what the actor and
 the critic see; a guide still answers on the raw observation (RLBNK-concat's input is then
@@ -162,6 +165,15 @@ def stacked_backward(p: dict, g: dict, prefix: str, x: np.ndarray, h1: np.ndarra
     _tanh_grad(dz1, h1)
     g[prefix + "1w"][...] = x.transpose(0, 2, 1) @ dz1
     g[prefix + "1b"][...] = (ones @ dz1)[:, 0]
+
+
+def old_log_prob(logp: np.ndarray, guide_prob: np.ndarray, mode: str = "log") -> np.ndarray:
+    """The old policy's log-probability of each stored action: the actor's own (``logp``) where it
+    acted, and where the guide acted (``guide_prob`` not NaN: its confidence Q) log Q, or with
+    ``mode="raw"`` Q itself, as the authors' script stores it."""
+    guided = ~np.isnan(guide_prob)
+    q = np.where(guided, guide_prob, 1.0)
+    return np.where(guided, q if mode == "raw" else np.log(q), logp).astype(np.float32)
 
 
 def log_softmax(logits: np.ndarray) -> np.ndarray:
@@ -408,8 +420,7 @@ class PPO:
             logp_all = log_softmax(logits)
             logp = (logp_all * onehot).sum(axis=-1)
             if old_logp is None:  # the first epoch's actor is the one that acted
-                guided = ~np.isnan(guide_prob)
-                old_logp = np.where(guided, np.log(np.where(guided, guide_prob, 1.0)), logp).astype(np.float32)
+                old_logp = old_log_prob(logp, guide_prob, cfg.knowledge_logprob)
             prob = np.exp(logp_all)
             entropy = -(prob * logp_all).sum(axis=-1)
             ratio = np.exp(logp - old_logp)

@@ -146,6 +146,12 @@ def add_publishing_commands(sub) -> None:
     docs = sub.add_parser("docs", help="regenerate the generated pages (docs/cli.md, docs/results.md, the claim "
                           "catalogue in docs/claims.md, the README's results block)")
     docs.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated page is out of date")
+    study = sub.add_parser("demos-study", help="the NIW tables each way of collecting the demonstrations gives, "
+                           "against the paper's Tables 2-4 (a few minutes; results/published/demo-protocols/)")
+    study.add_argument("--tasks", nargs="+", default=None, metavar="TASK", help="default cartpole catcher flappybird")
+    study.add_argument("--out", type=Path, metavar="DIR", help="default results/published/demo-protocols")
+    study.add_argument("--seeds", type=_positive_int, default=5, help="demonstration seeds per protocol (default 5)")
+    study.add_argument("--no-pages", action="store_true", help="leave docs/ alone")
 
 
 def cmd_publish(args) -> int:
@@ -154,6 +160,28 @@ def cmd_publish(args) -> int:
     _run_folders([args.run_dir])
     publish(args.run_dir, to=args.to, force=args.force, pages=not args.no_pages,
             log=lambda line: print(line, flush=True))
+    return 0
+
+
+def cmd_demos_study(args) -> int:
+    from suites.execution import protocol_study
+
+    out = args.out or protocol_study.OUT
+    check_writable(out, "--out folder")
+    print("demonstration protocols against the paper's NIW tables:", flush=True)
+    frame = protocol_study.run_study(args.tasks or protocol_study.TASKS, args.seeds,
+                                     log=lambda line: print(line, flush=True))
+    protocol_study.write_study(frame, out, ["python", "-m", "suites", "demos-study", *sys.argv[2:]])
+    for row in protocol_study.summary(frame).itertuples():
+        print(f"  {row.task:<11} {row.protocol:<9}" + (f" eps {row.epsilon:g}" if row.epsilon else "        ")
+              + f" {row.pairs:>6} pairs: distance {row.distance:.3f} +- {row.sd:.3f} over {row.seeds} seeds, "
+              f"paper's threshold on {row.agree:.1f}/{row.features} features")
+    if not args.no_pages:
+        from suites.pages import write_pages
+
+        for page in write_pages():
+            print(f"wrote {page}")
+    print(f"-> {out}")
     return 0
 
 
@@ -493,6 +521,8 @@ def main(argv: list[str] | None = None) -> int:
                              log=lambda line: print(line, flush=True))
         if args.command == "validate-stats":
             return cmd_validate(args)
+        if args.command == "demos-study":
+            return cmd_demos_study(args)
         if args.command in ("publish", "docs"):
             return cmd_publish(args) if args.command == "publish" else cmd_docs(args)
         if args.command in ("watch", "evaluate"):

@@ -243,3 +243,24 @@ def test_ppo_learns_cartpole_quickly():
         # measured (seeds 0, 1): first 20 episodes ~20-25, last 50 of 400 episodes > 250
         assert np.mean(returns[:20]) < 40
         assert np.mean(returns[-50:]) > 150
+
+
+def test_a_stored_knowledge_steps_ratio_is_pi_over_q_or_over_e_to_the_q_as_the_authors_store_it():
+    """One hand-made step where the network acted with confidence Q = 0.9 and the actor gives that
+    action pi = 0.6, beside one where the actor acted (its own log-probability kept): the ratio the
+    clipped loss sees is pi / Q = 0.667 with log Q stored, and pi / e^Q = 0.244 with Q stored raw, as
+    in the authors' script; there (ratio < 1 - eps) the clipped loss has a gradient only where the
+    advantage is positive."""
+    from baselines.ppo import old_log_prob
+
+    logp = np.log(np.array([0.6, 0.3], dtype=np.float32))
+    guide = np.array([0.9, np.nan])
+    ratio = lambda mode: np.exp(logp - old_log_prob(logp, guide, mode))  # noqa: E731
+    assert ratio("log") == pytest.approx([0.6 / 0.9, 1.0], rel=1e-6)
+    assert ratio("raw") == pytest.approx([0.6 / np.exp(0.9), 1.0], rel=1e-6)
+    r = ratio("raw")[0]
+    for advantage, moves in ((1.0, True), (-1.0, False)):  # PPO's min(r A, clip(r, 0.8, 1.2) A)
+        chosen = min(r * advantage, float(np.clip(r, 0.8, 1.2)) * advantage)
+        assert (chosen == r * advantage) == moves  # the unclipped term (it carries the gradient) or the constant
+    with pytest.raises(ValueError, match="knowledge_logprob"):
+        PPOConfig(knowledge_logprob="ln")

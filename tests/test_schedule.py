@@ -310,3 +310,12 @@ def test_the_cpu_identity_names_the_kernels_torch_and_numpy_picked():
     assert run_identity(old)["torch"] == me["torch"] and identity_key(run_identity(old)) != identity_key(me)
     assert "family ? model ?" in identity_key(run_identity(old))
     assert run_identity({"machine": {"cpu": me}}) == me
+
+
+def test_a_kind_timed_at_one_block_size_takes_its_learners_batching_gain():
+    """calibrate times each RLBNK guide at S = 5 only: a 1-seed block of it must not be priced at the
+    5-seed rate (that made the scheduler split runs into 1-seed blocks, 2.7x slower per step)."""
+    source = rates.Rates("hand-made", True, points={"ppo": {1: 20000.0, 5: 50000.0}, "ppo_switch": {5: 40000.0}},
+                         gain={"ppo": {1: 20000.0, 5: 50000.0}, "ppo_switch": {5: 40000.0}})
+    assert source.rate("ppo_switch", 5) == 40000.0
+    assert source.rate("ppo_switch", 1) == pytest.approx(40000.0 * 20000 / 50000)

@@ -181,7 +181,8 @@ def test_a_failing_trial_is_retried_marked_failed_and_the_others_finish(tmp_path
     assert manifest["retries"][0]["cause"].startswith("raised ValueError: eps_clip")
 
 
-AUTHORS = {"store_knowledge_steps": True, "timeout": "terminal"}  # rlbnk_switch_authors' options
+AUTHORS = {"store_knowledge_steps": True, "knowledge_logprob": "raw", "timeout": "terminal"}  # the authors' method
+
 BLOCK_CASES = [("normal", "cartpole", m, None) for m in ("ppo", "rlbnk_switch", "rlbnk_switch_table2", "rlbnk_concat",
                                                          "dqfd", "expert", "knowledge")]
 BLOCK_CASES += [("normal", "cartpole", "bc", {"max_epochs": 25})]  # nine BC fits: short ones suffice here

@@ -66,10 +66,14 @@ MAX_SEEDS = 9_000  # a trial seed's environment seeds stay apart from every othe
 # (the layout: suites.execution.trial's offsets)
 MAX_EPISODES = 100_000  # per trial: a seed's records are held in memory until the seed finishes
 MAX_TRIALS = 100_000  # settings x methods x seeds: the manifest keeps one entry per trial
+DEMO_PROTOCOLS = ("greedy", "sampled", "short", "training")  # how the demonstrations are collected
+# (suites.execution.demos): the expert greedy; sampling its policy (a controller's is deterministic);
+# greedy in episodes of SHORT_EPISODE steps; the last pairs of the suite's PPO while it trains on the task
 DEMO_MODES = ("shared", "per_seed")  # one demonstration set for all seeds (the paper) or one per seed
 OBS_NORMS = ("none", "ranges")  # network inputs: raw, or each coordinate mapped from the task's obs range to [-1, 1]
 # setting fields a `cross` table may vary; the short names make the generated setting names
-CROSS_FIELDS = {"expert": "expert", "expert_epsilon": "eps", "demo_pairs": "pairs", "demos": "demos",
+CROSS_FIELDS = {"expert": "expert", "expert_epsilon": "eps", "demo_pairs": "pairs", "demo_protocol": "protocol",
+                "demos": "demos",
                 "switch_threshold": "lambda", "knowledge_thresholds": "thresholds", "obs_norm": "obsnorm"}
 
 
@@ -167,6 +171,9 @@ class Task:
     obs_low: tuple[float, ...] | None = None  # the observation ranges obs_norm = "ranges" maps to [-1, 1]
     obs_high: tuple[float, ...] | None = None
     variant_of: str = ""  # a variant of another task (CartPole-v0 of CartPole-v1): that task's fields, changed
+    paper_niw: dict = field(default_factory=dict)  # the paper's NIW over niw_grid (Tables 2-4), per feature
+    demo_protocol: str = field(default="greedy", metadata=rule(choices=DEMO_PROTOCOLS))  # the settings' default
+    demo_training_episodes: int = field(default=1000, metadata=rule(minimum=1))  # demo_protocol = "training"
 
     @property
     def max_return(self) -> float | None:
@@ -193,6 +200,11 @@ def _task(place: Place, name: str, table: Any) -> Task:
             place.fail_here(key, f"must have one entry per feature ({', '.join(features)})")
     values["niw_grid"] = {k: [float(v) for v in vals] for k, vals in values["niw_grid"].items()}
     values["paper_thresholds"] = {k: float(v) for k, v in values["paper_thresholds"].items()}
+    paper_niw = values.get("paper_niw") or {}
+    for k, row in paper_niw.items():
+        if k not in values["niw_grid"] or len(row) != len(values["niw_grid"][k]):
+            place.fail_here("paper_niw", f"{k!r}: one value per threshold of niw_grid.{k}")
+    values["paper_niw"] = {k: [float(v) for v in row] for k, row in paper_niw.items()}
     labels = values.setdefault("feature_labels", features) or features
     if len(labels) != len(features):
         place.fail_here("feature_labels", "must have one label per feature")
@@ -386,6 +398,7 @@ class Setting:
     expert_epsilon: float = field(default=0.0, metadata=rule(minimum=0.0))  # the demonstrator acts at random
     # with this probability (the random action is what is recorded)
     demo_pairs: int | None = field(default=None, metadata=rule(minimum=1))
+    demo_protocol: str | None = field(default=None, metadata=rule(choices=DEMO_PROTOCOLS))  # None: the task's
     demos: str = field(default="shared", metadata=rule(choices=DEMO_MODES))  # per_seed: each seed draws its own
     # demonstrations, so its own NIW thresholds and knowledge module (one seed per block)
     switch_threshold: float | None = field(default=None, metadata=rule(minimum=0.0))  # Lambda of every switch method

@@ -14,13 +14,14 @@ import hashlib
 import json
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from rlbnk.abstraction import Abstraction, niw_search
 from rlbnk.knowledge import KnowledgeModule
 from suites.definition.registry import Method, Task
 from suites.envs import make_env
-from suites.execution.demos import collect
+from suites.execution.demos import SHORT_EPISODE, SampledExpert, collect, collect_training
 from suites.experts import load_expert
 from suites.store import demos as demo_files
 from suites.store.knowledge import load_knowledge, save_knowledge
@@ -39,10 +40,13 @@ def key_of(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
-def demo_expectation(task: Task, physics: dict, expert: str, n_pairs: int, epsilon: float = 0.0) -> dict:
+def demo_expectation(task: Task, physics: dict, expert: str, n_pairs: int, epsilon: float = 0.0,
+                     protocol: str = "greedy") -> dict:
     expect = {"task": task.name, "physics": physics, "expert": expert, "n_pairs": n_pairs}
-    if epsilon:  # absent when 0, so the paper's demonstrations keep their key
+    if epsilon:  # absent when 0 (and the protocol when greedy), so the first demonstrations keep their key
         expect["expert_epsilon"] = epsilon
+    if protocol != "greedy":
+        expect["protocol"] = protocol
     return expect
 
 
@@ -60,25 +64,45 @@ class NoisyExpert:
 
 
 def build_demos(task: Task, physics: dict, out_dir: Path, n_pairs: int | None = None, expert: str | None = None,
-                epsilon: float = 0.0, seed: int = DEMO_SEED, log=print) -> Path:
+                epsilon: float = 0.0, seed: int = DEMO_SEED, protocol: str | None = None, log=print) -> Path:
     """``n_pairs`` (default: the task's) state-action pairs of ``expert`` (default: the task's), acting at
-    random with probability ``epsilon``, from ``env.reset(seed)`` in ``physics``."""
-    n_pairs, expert = n_pairs or task.demo_pairs, expert or task.expert
-    expect = demo_expectation(task, physics, expert, n_pairs, epsilon)
+    random with probability ``epsilon``, from ``env.reset(seed)`` in ``physics``, collected as
+    ``protocol`` says (default: the task's; :mod:`suites.execution.demos`)."""
+    n_pairs, expert, protocol = n_pairs or task.demo_pairs, expert or task.expert, protocol or task.demo_protocol
+    expect = demo_expectation(task, physics, expert, n_pairs, epsilon, protocol)
     path = out_dir / f"demos-{key_of('demos', expect, seed)}.npz"
     if path.exists():
         demo_files.load(path, expect=expect)  # a damaged cached file is an error, not a silent reuse
         return path
-    policy, expert_meta = load_expert(task.env, expert)
-    if epsilon:
-        policy = NoisyExpert(policy, task.n_actions, epsilon, seed)
-    demos = collect(policy, make_env(task, physics), n_pairs, seed, {**expect, "expert_info": expert_meta})
+    demos = collect_demos(task, physics, n_pairs, expert, epsilon, seed, protocol, expect)
     demo_files.save(demos, path)
     ret = demos.meta["expert_return_mean"]  # None when no episode ended within the pairs
-    log(f"demonstrations: {n_pairs} pairs from the {expert} expert" + (f" (epsilon {epsilon})" if epsilon else "")
+    what = "from the suite's PPO while it trains" if protocol == "training" else f"from the {expert} expert"
+    log(f"demonstrations: {n_pairs} pairs {what}" + (f" ({protocol})" if protocol not in ("greedy", "training") else "")
+        + (f" (epsilon {epsilon})" if epsilon else "")
         + (f" in {physics}" if physics else " in the task's own dynamics") + f", seed {seed} ("
         + (f"expert return {ret}" if ret is not None else "no episode ended within them") + f") -> {path.name}")
     return path
+
+
+def collect_demos(task: Task, physics: dict, n_pairs: int, expert: str, epsilon: float, seed: int, protocol: str,
+                  meta: dict):
+    """The demonstrations themselves (:mod:`suites.execution.demos`), not saved."""
+    env = make_env(task, physics)
+    if protocol == "training":
+        from suites.definition.registry import config_class, load_hyperparams
+
+        ppo = config_class("ppo")(**load_hyperparams("ppo").get(task.name, {}))
+        return collect_training(env, task.obs_dim, task.n_actions, ppo, n_pairs, task.demo_training_episodes, seed,
+                                meta)
+    policy, expert_meta = load_expert(task.env, expert)
+    if protocol == "sampled":
+        policy = SampledExpert(policy, seed)
+    if epsilon:
+        policy = NoisyExpert(policy, task.n_actions, epsilon, seed)
+    if protocol == "short":
+        env = gym.wrappers.TimeLimit(env, SHORT_EPISODE)
+    return collect(policy, env, n_pairs, seed, {**meta, "expert_info": expert_meta})
 
 
 def build_knowledge(task: Task, method: Method, demos_path: Path, out_dir: Path, log=print) -> Path:

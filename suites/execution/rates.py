@@ -171,7 +171,9 @@ class Rates:
         for key in dict.fromkeys(((f"{name}@{task}",) if task else ()) + wider):
             if self.points.get(key):
                 plain = key.split("@")[0]
-                return _along(self.points[key], seeds, self.gain.get(plain) or self.gain.get(_base(plain)) or {})
+                own = self.gain.get(plain) or {}  # a curve of one S has no shape: the learner's then (calibrate
+                # times each guide at one S)
+                return _along(self.points[key], seeds, own if len(own) >= 2 else self.gain.get(_base(plain)) or {})
         raise KeyError(f"no rate for {name!r}")
 
     def length(self, setting: str, task: str, method: str, episodes: int | None = None) -> float | None:

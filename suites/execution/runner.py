@@ -265,6 +265,7 @@ def prepare_artifacts(the_plan: Plan, run_dir: Path, trials=None, log=print) -> 
             task = tasks[t.setting.task]
             demos = build_demos(task, t.setting.source_physics, art_dir, n_pairs=t.setting.demo_pairs,
                                 expert=t.setting.expert, epsilon=t.setting.expert_epsilon,
+                                protocol=t.setting.demo_protocol,
                                 seed=demo_seed(t.seed) if own_artifacts(t) else DEMO_SEED, log=log)
             if t.method.needs_knowledge:
                 knowledge = build_knowledge(task, t.method, demos, art_dir, log=log)

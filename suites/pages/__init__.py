@@ -45,6 +45,12 @@ def _rates() -> str:
     return rates_block(PUBLISHED)
 
 
+def _protocols() -> str:
+    from suites.pages.results import protocols_block
+
+    return protocols_block(PUBLISHED)
+
+
 def _headline() -> str:
     from suites.pages.results import headline_block
 
@@ -53,7 +59,7 @@ def _headline() -> str:
 
 PAGES = {"docs/cli.md": _cli, "docs/results.md": _results}  # whole files
 BLOCKS = {("docs/claims.md", "claims-catalogue"): _catalogue, ("README.md", "results"): _headline,
-          ("docs/performance.md", "rates"): _rates}
+          ("docs/performance.md", "rates"): _rates, ("docs/choices.md", "demo-protocols"): _protocols}
 
 
 def _with_block(text: str, name: str, body: str, page: str) -> str:

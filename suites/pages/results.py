@@ -53,6 +53,58 @@ def rates_block(published: Path) -> str:
     return "\n".join(lines)
 
 
+PAPER_TABLES = {"cartpole": "Table 2", "catcher": "Table 3", "flappybird": "Table 4"}
+
+
+def protocols_block(published: Path) -> str:
+    """docs/choices.md's block: per task, the NIW table each demonstration protocol gives (the run's
+    demonstration seed) beside the paper's, the thresholds it picks, and its distance to the paper's
+    over the study's seeds (``python -m suites demos-study``)."""
+    from suites.execution.protocol_study import summary
+
+    folder = published / "demo-protocols"
+    if not (folder / "niw.csv").exists():
+        return "Not measured yet (`python -m suites demos-study`).\n"
+    frame = pd.read_csv(folder / "niw.csv")
+    meta = json.loads((folder / "study.json").read_text())
+    far = summary(frame).set_index(["task", "protocol", "epsilon", "pairs"])
+    seeds = int(far["seeds"].max())
+    lines = [f"`{' '.join(meta['command'])}` ({meta['at']}, commit `{(meta['git'] or {}).get('commit')}`, "
+             f"{meta['cpu']}). NIW by eq. 13 over the paper's grid, of the demonstrations a run uses (seed 0), "
+             "the chosen threshold in bold. Distance: the mean over features of the total variation between "
+             "the rows scaled to sum 1 (0: the paper's shape, 1: no overlap), mean and standard deviation "
+             f"over {seeds} demonstration seeds. Agree: the features whose chosen threshold is the paper's "
+             "(seed 0).", ""]
+    run = frame[frame["seed"] == frame["seed"].min()]
+    for task, rows in run.groupby("task", sort=False):
+        feats = list(dict.fromkeys(rows["feature"]))
+        first = rows[(rows["protocol"] == rows["protocol"].iloc[0]) & (rows["pairs"] == rows["pairs"].iloc[0])
+                     & (rows["epsilon"] == rows["epsilon"].iloc[0])]
+        head = [f"{f} ({', '.join(f'{d:g}' for d in first.loc[first['feature'] == f, 'delta'])})" for f in feats]
+        lines += [f"{task} (the paper's {PAPER_TABLES.get(task, 'table')}):", "",
+                  "| demonstrations | " + " | ".join(head) + " | thresholds | distance | agree |",
+                  "|---|" + "---|" * (len(feats) + 3)]
+
+        def cells(sub, column, chosen):
+            return [" ".join(f"**{v:.3f}**" if c else f"{v:.3f}" for v, c in
+                             zip(sub.loc[sub["feature"] == f, column], sub.loc[sub["feature"] == f, chosen]))
+                    for f in feats]
+
+        def picked(sub, chosen):
+            return ", ".join(f"{sub.loc[(sub['feature'] == f) & sub[chosen], 'delta'].iloc[0]:g}" for f in feats)
+
+        lines.append("| the paper | " + " | ".join(cells(first, "paper_niw", "paper_chosen"))
+                     + f" | {picked(first, 'paper_chosen')} | 0 | {len(feats)}/{len(feats)} |")
+        for (protocol, eps, pairs), sub in rows.groupby(["protocol", "epsilon", "pairs"], sort=False):
+            d = far.loc[(task, protocol, eps, pairs)]
+            agree = int(sum(sub.loc[(sub["feature"] == f) & sub["chosen"], "paper_chosen"].iloc[0] for f in feats))
+            name = protocol + (f", epsilon {eps:g}" if eps else "") + f", {pairs} pairs"
+            lines.append(f"| {name} | " + " | ".join(cells(sub, "niw", "chosen")) + f" | {picked(sub, 'chosen')} | "
+                         f"{d.distance:.3f} ± {d.sd:.3f} | {agree}/{len(feats)} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def _number(x) -> str:
     return "" if pd.isna(x) else f"{x:+.1f}"
 
