@@ -94,3 +94,20 @@ def test_the_distance_to_the_paper_compares_shapes():
     assert apart.distance == pytest.approx(1.0) and apart.agree == 0
     flat = distances(frame([[0.0, 0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0, 1.0]])).iloc[0]  # no sample left Small
     assert flat.distance == pytest.approx(0.75)
+
+
+def test_a_verdict_names_the_demonstrations_budget_and_episode_limit_it_rests_on():
+    from suites.analysis.claims.conditions import conditions
+    from suites.definition.registry import load_methods
+
+    tasks, methods = load_tasks(), load_methods()
+    settings = [{"name": "cartpole", "task": "cartpole", "episodes": 1000},  # a run from before protocols
+                {"name": "v0", "task": "cartpole_v0", "episodes": 300, "demo_protocol": "sampled", "demo_pairs": 500}]
+    manifest = {"suite": {"settings": settings}}
+    line = conditions(["cartpole"], ["rlbnk_switch", "ppo"], manifest, tasks, methods)
+    assert line.startswith("cartpole: demonstrations greedy, ppo expert, 2000 pairs; episode limit 500 steps; "
+                           "budget 1000 episodes")
+    assert "rlbnk_switch: mle estimator, niw thresholds, Lambda 0.8" in line
+    v0 = conditions(["v0"], ["ppo", "dqfd"], manifest, tasks, methods)
+    assert v0 == "v0: demonstrations sampled, ppo expert, 500 pairs; episode limit 200 steps; budget 300 episodes"
+    assert "demonstrations" not in conditions(["v0"], ["ppo"], manifest, tasks, methods)  # PPO uses none

@@ -15,6 +15,7 @@ import pandas as pd
 
 from suites.analysis import sensitivity
 from suites.analysis.claims import VERDICTS, evaluate_claims, results_frame, sequential_claims, verdict_markdown
+from suites.analysis.claims.conditions import conditions, setting_conditions
 from suites.analysis.claims.forest import forest_figure
 from suites.analysis.claims.variants import with_variants
 from suites.analysis.figures import SMOOTH, group_figure, label, method_colors
@@ -189,6 +190,19 @@ def claims_lines(results: list, manifest: dict, forest: str | None = None) -> li
     return lines + [verdict_markdown(ran, adaptive=bool(adaptive)) if ran else "(no claim is covered by this run)", ""]
 
 
+def conditions_lines(manifest: dict, tasks: dict) -> list[str]:
+    """The report's table of what the verdicts rest on, per setting (``claims.csv``: per test)."""
+    rows = [[s["name"], *setting_conditions(s, tasks[s["task"]]).values()] for s in manifest["suite"]["settings"]
+            if s["task"] in tasks]
+    if not rows:
+        return []
+    return ["### What the verdicts rest on", "",
+            "The choices the paper leaves silent, as this run made them (docs/choices.md): a verdict holds for "
+            "these, and `claims.csv` names them per test (`conditions`, with each knowledge module's estimator, "
+            "thresholds and Lambda). The demonstrations count only for the methods that use them.", "",
+            markdown_table(["setting", "demonstrations", "episode limit", "budget"], rows), ""]
+
+
 # The README's results table: (setting, metric, row label) x methods, mean ± std over seeds.
 HEADLINE_METHODS = ("ppo", "rlbnk_switch", "rlbnk_switch_table2", "rlbnk_concat", "dqfd")
 HEADLINE_ROWS = (("cartpole", "jump_start", "CartPole jump-start"), ("cartpole", "final", "CartPole final"),
@@ -337,8 +351,14 @@ def make_report(run_dir: Path, log=print) -> Path:
     seed_table = per_seed_table(records, suite["settings"], solved, caps)  # what the claims and cells are tested on
     seed_table.to_csv(out / "per_seed.csv", index=False)  # what `validate-stats --per-seed` resamples
     results = claim_results(seed_table, manifest, claims, tasks)
-    results_frame(results).to_csv(out / "claims.csv", index=False, float_format="%.6g")
-    claims_text = claims_lines(results, manifest, forest_figure(results, out))
+    frame = results_frame(results)
+    if "settings" in frame:  # what each test's verdict rests on (docs/choices.md)
+        frame["conditions"] = [
+            conditions(s.split(", ") if isinstance(s, str) else [], [m for m in (method, base) if isinstance(m, str)],
+                       manifest, tasks, methods) for s, method, base in zip(frame["settings"], frame["method"],
+                                                                            frame["baseline"])]
+    frame.to_csv(out / "claims.csv", index=False, float_format="%.6g")
+    claims_text = claims_lines(results, manifest, forest_figure(results, out)) + conditions_lines(manifest, tasks)
     if crossed:
         lines += sensitivity.section(seed_table, suite["settings"], tasks, methods, claims, out)
     at = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))

@@ -398,7 +398,7 @@ class Setting:
     expert_epsilon: float = field(default=0.0, metadata=rule(minimum=0.0))  # the demonstrator acts at random
     # with this probability (the random action is what is recorded)
     demo_pairs: int | None = field(default=None, metadata=rule(minimum=1))
-    demo_protocol: str | None = field(default=None, metadata=rule(choices=DEMO_PROTOCOLS))  # None: the task's
+    demo_protocol: str | None = field(default=None, metadata=rule(choices=DEMO_PROTOCOLS))  # None: the task's (resolved)
     demos: str = field(default="shared", metadata=rule(choices=DEMO_MODES))  # per_seed: each seed draws its own
     # demonstrations, so its own NIW thresholds and knowledge module (one seed per block)
     switch_threshold: float | None = field(default=None, metadata=rule(minimum=0.0))  # Lambda of every switch method
@@ -514,6 +514,7 @@ def _setting(place: Place, table: Any, suite_methods: tuple | None, tasks: dict,
 
         if values["expert"] not in available(task.env):
             place.fail_here("expert", f"{values['expert']!r} is not allowed; allowed: {', '.join(available(task.env))}")
+    values["demo_protocol"] = values["demo_protocol"] or task.demo_protocol  # the manifest records the one used
     if not values["expert_epsilon"] < 1.0:
         place.fail_here("expert_epsilon", f"must be in [0, 1), got {values['expert_epsilon']!r}")
     if values["obs_norm"] == "ranges" and task.obs_low is None:
