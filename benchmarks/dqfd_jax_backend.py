@@ -30,6 +30,32 @@ def import_jax():
     return jax
 
 
+def dqfd_loss(jax, cfg, n_actions: int, q_values, l2):
+    """One seed's DQfD loss in JAX (the loss of ``baselines/dqfd.py``): (params, target params, batch) ->
+    (loss, |1-step TD|), for a network ``q_values(params, x (N, d)) -> (N, A)`` and its L2 term ``l2(params)``."""
+    jnp, lax = jax.numpy, jax.lax
+
+    def huber(x):
+        ax = jnp.abs(x)
+        return jnp.where(ax <= cfg.huber_delta, 0.5 * x * x, cfg.huber_delta * (ax - 0.5 * cfg.huber_delta))
+
+    def loss(params, target, b):
+        bsz = b["obs"].shape[0]
+        q = q_values(params, b["obs"])
+        nxt = jnp.concatenate([b["next_obs"], b["n_obs"]])  # both targets in one pass per net
+        best = jnp.argmax(q_values(params, nxt), axis=1)
+        boot = jnp.take_along_axis(q_values(target, nxt), best[:, None], axis=1)[:, 0]
+        y = lax.stop_gradient(b["returns"] + b["discounts"] * boot)
+        q_sa = jnp.take_along_axis(q, b["action"][:, None], axis=1)[:, 0]
+        td1, tdn = q_sa - y[:bsz], q_sa - y[bsz:]
+        margin = cfg.margin * (1.0 - jax.nn.one_hot(b["action"], n_actions, dtype=q.dtype))
+        j_e = jnp.max(q + margin, axis=1) - q_sa
+        per = huber(td1) + cfg.lambda_n * huber(tdn) + cfg.lambda_e * b["is_demo"] * j_e
+        return jnp.mean(b["weights"] * per) + cfg.lambda_l2 * l2(params), jnp.abs(td1)
+
+    return loss
+
+
 class JaxBackend:
     """The interface of ``baselines.dqfd_numpy.NumpyBackend``: greedy, q_values, train_step."""
 
@@ -48,24 +74,7 @@ class JaxBackend:
             z = jnp.tanh(z @ m2[:, :h].T + m2[:, h])
             return z @ m3[:, :h].T + m3[:, h]
 
-        def huber(x):
-            ax = jnp.abs(x)
-            return jnp.where(ax <= cfg.huber_delta, 0.5 * x * x, cfg.huber_delta * (ax - 0.5 * cfg.huber_delta))
-
-        def loss(theta, target, b):
-            bsz = b["obs"].shape[0]
-            q = q_values(theta, b["obs"])
-            nxt = jnp.concatenate([b["next_obs"], b["n_obs"]])
-            best = jnp.argmax(q_values(theta, nxt), axis=1)
-            boot = jnp.take_along_axis(q_values(target, nxt), best[:, None], axis=1)[:, 0]
-            y = jax.lax.stop_gradient(b["returns"] + b["discounts"] * boot)
-            q_sa = jnp.take_along_axis(q, b["action"][:, None], axis=1)[:, 0]
-            td1, tdn = q_sa - y[:bsz], q_sa - y[bsz:]
-            margin = cfg.margin * (1.0 - jax.nn.one_hot(b["action"], n_act, dtype=q.dtype))
-            j_e = jnp.max(q + margin, axis=1) - q_sa
-            per = huber(td1) + cfg.lambda_n * huber(tdn) + cfg.lambda_e * b["is_demo"] * j_e
-            return jnp.mean(b["weights"] * per) + cfg.lambda_l2 * jnp.sum(mask * theta * theta), jnp.abs(td1)
-
+        loss = dqfd_loss(jax, cfg, n_act, q_values, lambda theta: jnp.sum(mask * theta * theta))
         grad = jax.grad(loss, has_aux=True)
 
         def update(state, b):

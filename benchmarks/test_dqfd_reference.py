@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 
 from baselines.dqfd import DQfDConfig
-from dqfd_jax_backend import ONE_THREAD
+from dqfd_jax_backend import ONE_THREAD, dqfd_loss
 from test_training_speed import dqfd_rates  # pytest puts benchmarks/ on sys.path: the same module
 
 SEEDS = [1, 5, 10]
@@ -50,34 +50,16 @@ def jax():
 
 
 def reference_loss(jax, cfg: DQfDConfig, n_actions: int):
-    """One seed's DQfD loss: (params, target params, batch) -> (loss, |1-step TD|)."""
-    jnp, lax = jax.numpy, jax.lax
+    """One seed's DQfD loss: (params, target params, batch) -> (loss, |1-step TD|), params a dict of
+    W (in, out) and b per layer."""
+    jnp = jax.numpy
 
     def q_values(p, x):
         h = jnp.tanh(x @ p["w1"] + p["b1"])
         h = jnp.tanh(h @ p["w2"] + p["b2"])
         return h @ p["w3"] + p["b3"]
 
-    def huber(x):
-        ax = jnp.abs(x)
-        return jnp.where(ax <= cfg.huber_delta, 0.5 * x * x, cfg.huber_delta * (ax - 0.5 * cfg.huber_delta))
-
-    def loss(params, target, b):
-        bsz = b["obs"].shape[0]
-        q = q_values(params, b["obs"])
-        nxt = jnp.concatenate([b["next_obs"], b["n_obs"]])  # both targets in one pass per net
-        best = jnp.argmax(q_values(params, nxt), axis=1)
-        boot = jnp.take_along_axis(q_values(target, nxt), best[:, None], axis=1)[:, 0]
-        y = lax.stop_gradient(b["returns"] + b["discounts"] * boot)
-        q_sa = jnp.take_along_axis(q, b["action"][:, None], axis=1)[:, 0]
-        td1, tdn = q_sa - y[:bsz], q_sa - y[bsz:]
-        margin = cfg.margin * (1.0 - jax.nn.one_hot(b["action"], n_actions, dtype=q.dtype))
-        j_e = jnp.max(q + margin, axis=1) - q_sa
-        per = huber(td1) + cfg.lambda_n * huber(tdn) + cfg.lambda_e * b["is_demo"] * j_e
-        l2 = sum(jnp.sum(params[k] * params[k]) for k in ("w1", "w2", "w3"))
-        return jnp.mean(b["weights"] * per) + cfg.lambda_l2 * l2, jnp.abs(td1)
-
-    return loss
+    return dqfd_loss(jax, cfg, n_actions, q_values, lambda p: sum(jnp.sum(p[k] * p[k]) for k in ("w1", "w2", "w3")))
 
 
 def reference_update(jax, cfg: DQfDConfig, n_actions: int):

@@ -25,3 +25,13 @@ def test_a_block_replaces_only_its_marked_lines():
                                                         "<!-- end generated: x -->\nmore prose\n")
     with pytest.raises(PageError, match="p.md: no '<!-- generated: y -->'"):
         _with_block(text, "y", "new\n", "p.md")
+
+
+def test_a_published_run_that_no_claim_covers_still_has_its_results_section():
+    import pandas as pd
+
+    from suites.pages.results import _claims_table
+
+    uncovered = pd.DataFrame({"id": ["fig7-a", "fig7-b"], "claim_verdict": ["not run", "not run"],
+                              "detail": ["the run lacks setting cartpole", "the run lacks setting catcher"]})
+    assert _claims_table(uncovered) == ["No claim of the paper covers this run's settings."]

@@ -110,6 +110,8 @@ def _number(x) -> str:
 
 
 def _claims_table(claims: pd.DataFrame) -> list[str]:
+    if "difference" not in claims:  # no claim's settings ran (a suite file of its own): no test rows
+        return ["No claim of the paper covers this run's settings."]
     counts = claims.drop_duplicates("id")["claim_verdict"].value_counts()
     lines = ["Verdicts: " + ", ".join(f"{int(counts[v])} {v}" for v in VERDICTS if v in counts) + ".", "",
              "| claim | verdict | tests | difference [95% CI] (one test) | seeds per arm needed |", "|---|---|---|---|---|"]
