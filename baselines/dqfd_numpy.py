@@ -16,15 +16,11 @@ against ``torch.optim.Adam``, and ``baselines.dqfd_numba`` against this module.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from baselines.configs import DQfDConfig
 from baselines.replay import Batch, PrioritizedReplay
-
-if TYPE_CHECKING:
-    from baselines.configs import DQfDConfig
-    from baselines.dqfd import Layout, Nets
 
 
 # ----------------------------------------------------------------- loss pieces (any leading shape)
@@ -127,16 +123,17 @@ class _Positions:
 
 # ----------------------------------------------------------------- the backend
 class NumpyBackend:
-    """The update, acting and Q values of :class:`baselines.dqfd.DQfD` in numpy."""
+    """The update, acting and Q values of :class:`baselines.dqfd.DQfD` in numpy; ``nets`` is always a
+    ``dqfd.Nets`` (a stack of seeds' parameters, moments and counts)."""
 
-    def __init__(self, config: DQfDConfig, layout: Layout):
+    def __init__(self, config: DQfDConfig, layout):  # layout: a dqfd.Layout (no import: dqfd imports this module)
         self.config, self.layout, self.n_actions = config, layout, layout.n_actions
         self._margin = margin_table(layout.n_actions, config.margin)
         self._l2 = (2.0 * config.lambda_l2) * layout.weight_mask  # d(L2)/d(theta) = this * theta
         self._bias_corr = np.zeros((0, 2), dtype=np.float32)
         self._positions = _Positions()
 
-    def greedy(self, nets: Nets, x: np.ndarray) -> np.ndarray:
+    def greedy(self, nets, x: np.ndarray) -> np.ndarray:
         """Greedy actions, row i of network inputs x (S', d) through seed row i of ``nets`` -> (S',)."""
         return greedy(stacked_forward(nets.mats, with_ones(x[:, :, None])))[:, 0]
 
@@ -144,7 +141,7 @@ class NumpyBackend:
         """One seed's network (its parameter row) on network inputs x (N, d) -> (N, A)."""
         return stacked_forward(self.layout.views(row[None]), with_ones(x.T[None]))[0].T
 
-    def train_step(self, nets: Nets, replay: PrioritizedReplay, sid: np.ndarray, u: np.ndarray,
+    def train_step(self, nets, replay: PrioritizedReplay, sid: np.ndarray, u: np.ndarray,
                    beta: np.ndarray, report: bool = False) -> dict:
         """One prioritized update of each seed in ``sid`` (rows of ``nets``, rows ``sid`` of ``replay``),
         from its uniforms ``u`` (S', B): sample, gradient, Adam, new priorities, target copy. Returns
@@ -166,7 +163,7 @@ class NumpyBackend:
             nets.target[sync] = nets.theta[sync]
         return {"idx": idx, "weights": weights, "td_abs": td_abs}
 
-    def loss_and_grad(self, nets: Nets, batch: Batch, weights: np.ndarray,
+    def loss_and_grad(self, nets, batch: Batch, weights: np.ndarray,
                       with_loss: bool = False) -> tuple[np.ndarray | None, np.ndarray]:
         """The DQfD loss of each seed's batch; writes the gradients into ``nets.grad``; returns
         (per-seed loss if ``with_loss``, |1-step TD| (S', B)). Feature-major: Q values are (S', A, N)."""
@@ -226,7 +223,7 @@ class NumpyBackend:
                                         for k in range(size)], dtype=np.float32)
         return self._bias_corr[t, 0][:, None], self._bias_corr[t, 1][:, None]
 
-    def adam_step(self, nets: Nets) -> None:
+    def adam_step(self, nets) -> None:
         """torch.optim.Adam's update (betas 0.9/0.999) of every seed, in place, each with its own step
         count; the same operations as the single-seed expression, in place into two scratch arrays."""
         cfg = self.config

@@ -3,8 +3,9 @@
 The one command that uses both rooms: it runs (execution) every suite at its smoke budget
 (``all --smoke``: every setting, method and wrapper still runs), then the gate suite, and has
 :func:`suites.analysis.regression.judge` compare that run with the committed reference.
-``--update`` writes the reference from this run instead (do it on purpose, after a change that is
-meant to change results, and commit the file).
+``--update`` writes the reference from three runs of the gate instead (do it on purpose, after a
+change that is meant to change results, and commit the file). A speed failure alone reruns the gate,
+up to three runs in all (:mod:`suites.analysis.regression` says why).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from suites.analysis.regression import GATE_FILE, judge
+from suites.analysis.regression import GATE_FILE, SPEED_RUNS, judge, judgement, only_speed_failed, write_reference
 from suites.definition.registry import load_suite
 from suites.execution.runner import execute, plan
 
@@ -36,8 +37,22 @@ def run_check(update: bool = False, num_cpus: int | None = None, smoke: bool = T
             log("gate 1/2: skipped (--no-smoke: the caller ran `all --smoke` already)")
         gate = load_suite("gate", GATE_FILE)
         log(f"gate 2/2: {gate.description}")
-        run_dir, failed = execute(plan(gate), tmp / "gate", num_cpus=num_cpus, log=lambda line: None, calibrate=True)
-        if failed:
-            log(f"FAIL gate run: {len(failed)} trial(s) failed: {', '.join(failed)}")
-            return 1
-        return judge(run_dir, update, log)
+        runs: list[Path] = []
+        while True:
+            run_dir, failed = execute(plan(gate), tmp / f"gate{len(runs) + 1}", num_cpus=num_cpus,
+                                      log=lambda line: None, calibrate=True)
+            if failed:
+                log(f"FAIL gate run: {len(failed)} trial(s) failed: {', '.join(failed)}")
+                return 1
+            runs.append(run_dir)
+            if update:
+                if len(runs) < SPEED_RUNS:
+                    continue
+                return write_reference(runs, log)
+            results = judgement(runs)
+            if not only_speed_failed(results) or len(runs) >= SPEED_RUNS:
+                break
+            slow = ", ".join(f"{c.setting}/{c.method} {c.bound:.2f}" for c in results if not c.passed)
+            log(f"     speed below the floor in the best of {len(runs)} run(s) ({slow}); running the gate again "
+                f"({len(runs) + 1}/{SPEED_RUNS}): a slower code is slow in every run, a busy moment is not")
+        return judge(runs, log)

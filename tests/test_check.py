@@ -3,7 +3,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from suites.analysis.regression import GATE_FILE, calibration_rate, compare, welch_upper_bound
+from suites.analysis.regression import (GATE_FILE, calibration_rate, compare, only_speed_failed, reference_of,
+                                       welch_upper_bound)
 from suites.definition.registry import load_suite
 
 
@@ -53,6 +54,32 @@ def test_speed_is_judged_relative_to_the_calibration_of_the_same_run():
     regressed = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [7000, 8000, 7500], [40, 41, 39])
     out = {c.metric: c for c in compare(regressed, ref)}["relative_speed"]
     assert not out.passed and "ratio 0.38" in out.line()
+
+
+def test_a_speed_verdict_takes_the_best_of_the_gate_runs_and_a_slower_code_still_fails():
+    ref = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [20000, 20000, 20000])
+    busy = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [8000, 9000, 8500])  # 0.43 of the reference
+    calm = frame("ppo", [24.0, 26.0, 25.0], [300.0, 350.0, 320.0], [19000, 21000, 20000])
+    one = compare(busy.assign(run=0), ref)
+    assert only_speed_failed(one)
+    two = {c.metric: c for c in compare(pd.concat([busy.assign(run=0), calm.assign(run=1)]), ref)}
+    assert two["relative_speed"].passed and two["relative_speed"].bound == pytest.approx(1.0)
+    # slower in every run: the best run fails too
+    slower = pd.concat([busy.assign(run=i) for i in range(3)])
+    assert not {c.metric: c for c in compare(slower, ref)}["relative_speed"].passed
+    # a worse return is not a speed failure: no rerun
+    worse = frame("ppo", [12.0, 13.0, 12.5], [300.0, 350.0, 320.0], [8000, 9000, 8500])
+    assert not only_speed_failed(compare(worse.assign(run=0), ref))
+    assert not only_speed_failed(compare(calm.assign(run=0), ref)) and not only_speed_failed("no reference")
+
+
+def test_the_reference_keeps_the_returns_and_takes_each_seeds_median_speed():
+    runs = pd.concat([frame("ppo", [24.0, 26.0], [300.0, 350.0], speed).assign(run=i)
+                      for i, speed in enumerate(([100, 400], [300, 200], [200, 900]))])
+    ref = reference_of(runs)
+    assert list(ref.columns) == list(frame("ppo", [1.0], [1.0], [1]).columns)
+    assert ref["steps_per_s"].tolist() == [200.0, 400.0] and ref["jump_start"].tolist() == [24.0, 26.0]
+    assert ref["relative_speed"].tolist() == [5.0, 10.0]
 
 
 def test_calibration_rate_is_the_mean_of_before_and_after():

@@ -8,7 +8,10 @@ per method:
      wall time, less the time its greedy evaluation checkpoints took) divided by the rate of a fixed calibration workload (``suites.execution.calibration``)
      timed in the same worker just before and after it. The median relative speed must stay above
      ``floor`` x the reference's. A machine that is slower or busy slows the calibration alike, so
-     only the learner's own slowdown fails it. Only on the reference's CPU identity, though: another
+     only the learner's own slowdown fails it -- mostly: a block lasts seconds, and one block's ratio
+     moved by 0.49-1.84x between gate runs on one idle machine, so a speed failure is rerun (up to
+     ``SPEED_RUNS`` runs; the best run is judged: a slower code is slow in every run, a busy moment is
+     not), and the reference is the per-seed median of ``SPEED_RUNS`` runs. Only on the reference's CPU identity, though: another
      CPU runs the learners and the workload at other ratios (a Zen 4 ran PPO's relative speed at 1.8x
      an Intel Xeon's, DQfD's at 2.4x), so there the floor is reported as not checked.
 
@@ -37,6 +40,7 @@ REFERENCE_DIR = Path(__file__).resolve().parent.parent.parent / "results" / "ref
 METRICS = ("jump_start", "final")
 MARGIN = 0.10  # non-inferiority margin, relative to the reference mean
 THROUGHPUT_FLOOR = 0.5  # new median relative speed must be >= this share of the reference's
+SPEED_RUNS = 3  # gate runs behind a speed verdict at most, and behind the reference
 ALPHA = 0.05
 
 
@@ -94,10 +98,11 @@ def compare(new: pd.DataFrame, ref: pd.DataFrame, margin: float = MARGIN, floor:
             bound = welch_upper_bound(a, b)
             out.append(Comparison(setting, method, metric, float(b.mean()), float(a.mean()), bound, limit,
                                   bound >= limit))
-        ratio = float(n["relative_speed"].median() / r["relative_speed"].median())
+        # one median over seeds per gate run; the best run is judged (see the module's docstring)
+        speed = float(n.groupby("run")["relative_speed"].median().max() if "run" in n else n["relative_speed"].median())
+        ratio = speed / float(r["relative_speed"].median())
         out.append(Comparison(setting, method, "relative_speed", float(r["relative_speed"].median()),
-                              float(n["relative_speed"].median()), ratio, floor, ratio >= floor or bool(other_cpu),
-                              other_cpu))
+                              speed, ratio, floor, ratio >= floor or bool(other_cpu), other_cpu))
     return out
 
 
@@ -149,31 +154,63 @@ def gate_metrics(run_dir: Path) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
-def judge(run_dir: Path, update: bool = False, log=print) -> int:
-    """Compare a finished gate run with the reference (or, ``update``, make it the reference).
-    Exit status: 0 the gate passes (or the reference was written), 1 it fails."""
-    new = gate_metrics(run_dir)
+def gate_runs(run_dirs: list[Path]) -> pd.DataFrame:
+    """The metrics of one or more runs of the gate, one ``run`` column. The returns are the same in
+    every run (a trial's seed fixes them); only the speed columns differ."""
+    return pd.concat([gate_metrics(d).assign(run=i) for i, d in enumerate(run_dirs)], ignore_index=True)
+
+
+def reference_of(runs: pd.DataFrame) -> pd.DataFrame:
+    """The reference rows: the first run's, with each seed's speed columns the median over the runs."""
+    keys = ["setting", "method", "seed"]
+    first = runs[runs["run"] == runs["run"].min()].drop(columns="run")
+    speeds = runs.groupby(keys, sort=False)[["steps_per_s", "calibration", "relative_speed"]].median()
+    return first.drop(columns=list(speeds.columns)).merge(speeds.reset_index(), on=keys)[first.columns]
+
+
+def write_reference(run_dirs: list[Path], log=print) -> int:
+    """Make the committed reference from ``run_dirs`` (``SPEED_RUNS`` runs of the gate, see above)."""
+    new = reference_of(gate_runs(run_dirs))
+    manifest = read_manifest(run_dirs[0])
+    REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
     ref_file = REFERENCE_DIR / "gate.csv"
-    if update:
-        manifest = read_manifest(run_dir)
-        REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
-        new.to_csv(ref_file, index=False, float_format="%.6g")
-        (REFERENCE_DIR / "gate.json").write_text(json.dumps(
-            {"git": manifest.get("git"), "machine": manifest.get("machine"), "compute": manifest.get("compute"),
-             "packages": manifest.get("packages"), "lock_sha256": manifest.get("environment", {}).get("lock_sha256"),
-             "margin": MARGIN, "throughput_floor": THROUGHPUT_FLOOR}, indent=1, sort_keys=True) + "\n")
-        log(f"reference written: {ref_file} ({len(new)} rows); commit it")
-        return 0
+    new.to_csv(ref_file, index=False, float_format="%.6g")
+    (REFERENCE_DIR / "gate.json").write_text(json.dumps(
+        {"git": manifest.get("git"), "machine": manifest.get("machine"), "compute": manifest.get("compute"),
+         "packages": manifest.get("packages"), "lock_sha256": manifest.get("environment", {}).get("lock_sha256"),
+         "margin": MARGIN, "throughput_floor": THROUGHPUT_FLOOR, "speed_runs": len(run_dirs)},
+        indent=1, sort_keys=True) + "\n")
+    log(f"reference written: {ref_file} ({len(new)} rows, speeds the median of {len(run_dirs)} runs); commit it")
+    return 0
+
+
+def judgement(run_dirs: list[Path]) -> list[Comparison] | str:
+    """The gate's checks on one or more runs of it, or why there are none (no or an unreadable reference)."""
+    ref_file = REFERENCE_DIR / "gate.csv"
     if not ref_file.exists():
-        log(f"FAIL no reference at {ref_file}: run `python -m suites check --update` once and commit it")
-        return 1
+        return f"no reference at {ref_file}: run `python -m suites check --update` once and commit it"
     made_on = identity_key(run_identity(json.loads((REFERENCE_DIR / "gate.json").read_text())))
-    here = identity_key(run_identity(read_manifest(run_dir)))
+    here = identity_key(run_identity(read_manifest(run_dirs[0])))
     try:
-        results = compare(new, pd.read_csv(ref_file), other_cpu="" if made_on == here else made_on)
+        return compare(gate_runs(run_dirs), pd.read_csv(ref_file), other_cpu="" if made_on == here else made_on)
     except (ValueError, KeyError) as exc:  # pandas' parser errors are ValueErrors; a missing column a KeyError
-        log(f"FAIL the reference {ref_file} is unreadable ({type(exc).__name__}: {exc}); "
-            "`python -m suites check --update` rewrites it")
+        return (f"the reference {ref_file} is unreadable ({type(exc).__name__}: {exc}); "
+                "`python -m suites check --update` rewrites it")
+
+
+def only_speed_failed(results: list[Comparison] | str) -> bool:
+    """True when some check failed and every failed one is a speed floor (another run may decide it)."""
+    if isinstance(results, str):
+        return False
+    failed = [c for c in results if not c.passed]
+    return bool(failed) and all(c.metric == "relative_speed" for c in failed)
+
+
+def judge(run_dirs: list[Path] | Path, log=print) -> int:
+    """Print the gate's checks on finished runs of it. Exit status: 0 the gate passes, 1 it fails."""
+    results = judgement([run_dirs] if isinstance(run_dirs, Path) else list(run_dirs))
+    if isinstance(results, str):
+        log(f"FAIL {results}")
         return 1
     for c in results:
         log(c.line())
