@@ -106,6 +106,12 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("run_b", type=Path, metavar="RUN_B")
     compare.add_argument("--out", type=Path, help="also write the table as CSV here")
 
+    conditions = sub.add_parser("conditions", help="claim x condition -> verdict: the Figure 7 (CartPole) claims "
+                                "tested alone in each condition of the runs' normal-reward CartPole settings")
+    conditions.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR",
+                            help="finished run folders; a condition two runs share is taken from the first")
+    conditions.add_argument("--out", type=Path, help="also write the long table as CSV here")
+
     check = sub.add_parser("check", help="regression gate: smoke of every suite + comparison with results/reference")
     check.add_argument("--update", action="store_true", help="write the reference from this run instead")
     check.add_argument("--num-cpus", type=_positive_int, help="CPUs of the local Ray (default: all)")
@@ -359,13 +365,13 @@ def _run_suite(args, suite) -> int:
         seeds, episodes, smoke = seeds or before["seeds"], episodes or before["episodes"], smoke or before["smoke"]
         adaptive = before.get("adaptive")  # None for a fixed run, which --seeds auto continues as its first round
     if seeds == "auto":
-        from suites.execution.adaptive import DEFAULT_MAX_SEEDS, check_options, run_adaptive
+        from suites.execution.adaptive import DEFAULT_MAX_SEEDS, planned_looks, run_adaptive
 
         adaptive = adaptive or {"round_seeds": args.round_seeds, "max_seeds": DEFAULT_MAX_SEEDS,
                                 "spending": args.spending}
         if args.max_seeds is not None:  # a resumed adaptive run's cap can be raised (run_adaptive refuses lower)
             adaptive = {**adaptive, "max_seeds": args.max_seeds}
-        planned = check_options(adaptive["round_seeds"], adaptive["max_seeds"], adaptive["spending"])
+        planned = planned_looks(suite, adaptive["round_seeds"], adaptive["max_seeds"], adaptive["spending"])
         if args.dry_run:
             args.num_cpus = _dry_run_cpus(args)
             print(f"--seeds auto: rounds at {planned} seeds ({adaptive['spending']} alpha spending); the first "
@@ -443,6 +449,28 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_conditions(args) -> int:
+    from suites.analysis.claims import condition_table as ct
+    from suites.definition.claims import load_claims
+    from suites.definition.registry import load_methods, load_tasks
+    from suites.pages.conditions import condition_rows, main_budget
+
+    _run_folders(args.run_dirs)
+    for d in args.run_dirs:
+        if not (d / "manifest.json").exists():
+            raise RunDirError(f"{d}: no manifest.json (not a run folder)")
+    tasks, methods = load_tasks(), load_methods()
+    rows, _ = condition_rows(args.run_dirs, tasks, methods, load_claims())
+    table = ct.table(rows, ct.defaults_of(tasks, methods, main_budget()))
+    if table.empty:
+        raise RunDirError("none of these runs has a normal-reward CartPole setting with a Figure 7 claim's arms")
+    print(ct.markdown(table), end="")
+    if args.out is not None:
+        check_writable(args.out.parent, "--out folder")
+        table.to_csv(args.out, index=False)
+    return 0
+
+
 def _expert_target(text: str) -> float:
     from suites.experts.train import check_target
 
@@ -511,8 +539,8 @@ def main(argv: list[str] | None = None) -> int:
             check_writable(args.out, "--out")
             write_leaderboard(args.run_dirs, args.out)
             return 0
-        if args.command == "compare":
-            return cmd_compare(args)
+        if args.command in ("compare", "conditions"):
+            return cmd_compare(args) if args.command == "compare" else cmd_conditions(args)
         if args.command == "check":
             from suites.check import run_check
 

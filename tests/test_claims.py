@@ -155,6 +155,15 @@ def test_an_improvement_smaller_than_the_margin_is_not_reproduced():
     assert evaluate(df, [claim("small", margin=1.0)])["small"].verdict == "reproduced"
 
 
+def test_a_tie_is_a_verdict_only_from_the_five_seed_guard_on():
+    df = frame({("s", "m"): {"final_eval": CAP}, ("s", "b"): {"final_eval": CAP}}, cap=500.0)
+    for n in (2, 4):
+        r = evaluate(df[df["seed"] < n], [claim("cap", metric="final_eval", margin=25.0)])["cap"]
+        assert r.verdict == "inconclusive" and "a verdict needs 5" in r.main.note
+    assert evaluate(df[df["seed"] < 5], [claim("cap", metric="final_eval", margin=25.0)])["cap"].verdict == \
+        "tied at the cap"
+
+
 def test_both_at_the_cap_is_tied_at_the_cap():
     df = frame({("s", "m"): {"final_eval": CAP}, ("s", "b"): {"final_eval": CAP}}, cap=500.0)
     r = evaluate(df, [claim("cap", metric="final_eval", margin=25.0)])["cap"]

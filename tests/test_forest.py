@@ -40,6 +40,27 @@ def results() -> list[ClaimResult]:
     ]
 
 
+def test_a_claim_its_family_cannot_decide_is_drawn_hollow_and_counted_apart(tmp_path, monkeypatch):
+    too_few = result("7a-few", "7a", "mean", 30.0, (5.0, 55.0), "inconclusive", (25.0,))
+    too_few.seeds_reason, too_few.seeds_floor = "family", 6
+    near = result("7a-near", "7a", "mean", 24.0, (10.0, 38.0), "inconclusive", (25.0,))
+    near.seeds_reason = "within"
+    drawn = []
+    real_save = forest.save_figure
+
+    def spy(fig, out, stem):
+        ax = fig.axes[0]
+        points = [line for line in ax.get_lines() if line.get_marker() == "o"]
+        drawn.append(([line.get_markerfacecolor() for line in points], [t.get_text() for t in fig.legends[0].get_texts()]))
+        real_save(fig, out, stem)
+
+    monkeypatch.setattr(forest, "save_figure", spy)
+    forest_figure([too_few, near], tmp_path)
+    faces, legend = drawn[0]
+    assert faces[0] == "white" and faces[1] != "white"  # the first row on top: the hollow one
+    assert legend[:2] == ["inconclusive: could decide, undecided (1)", "inconclusive: too few seeds for its family (1)"]
+
+
 def test_panels_group_by_figure_and_center_in_order():
     groups = panels(results())
     assert [key for key, _ in groups] == [("7a", "mean"), ("7a", "slope"), ("8", "poi")]
@@ -66,7 +87,8 @@ def test_figure_written_with_one_axes_per_group(tmp_path, monkeypatch):
     assert titles == ["Figure 7a: mean (Δ mean)", "Figure 7a: slope (slope per step)",
                       "Figure 8: poi (P(method better))"]
     assert axes[0][2] == ["7a-sup", "7a-eq"]  # the first result on top
-    assert legend[:4] == ["reproduced (1)", "not reproduced (1)", "tied at the cap (1)", "inconclusive (1)"]
+    assert legend[:4] == ["reproduced (1)", "not reproduced (1)", "tied at the cap (1)",
+                          "inconclusive: could decide, undecided (1)"]
     # x ranges hold every point, CI and bound
     (lo, hi), (plo, phi) = axes[0][1], axes[2][1]
     assert lo < -25.0 and hi > 60.0

@@ -112,10 +112,10 @@ def test_bootstrap_t_and_mean_difference():
     assert p == R.bootstrap_t(A, B, 0.0) and p[0] < 0.05 < p[1]
     both = R.mean_difference(A, B, 1.0)
     assert both == tuple(max(x, y) for x, y in zip(R.two_sample(A, B, 1.0), R.bootstrap_t(A, B, 1.0)))
-    # a method always at 500 against a baseline that showed no bad seed: the resamples without variance
-    # keep the bootstrap from calling the difference small
+    # a method always at 500 against a baseline with one bad seed in 5: the cap's floor keeps the test
+    # from calling the difference small on 5 seeds (the permutation test alone would)
     cap, base = np.full(5, 500.0), np.array([500.0, 500, 500, 500, 490])
-    assert R.two_sample(cap, base, 25.0)[1] < 0.01 and R.bootstrap_t(cap, base, 25.0)[1] > 0.2
+    assert R.two_sample(cap, base, 25.0)[1] < 0.01 and R.mean_difference(cap, base, 25.0, 500.0)[1] > 0.2
 
 
 def test_a_small_monte_carlo_p_is_drawn_again_finer():
@@ -125,3 +125,32 @@ def test_a_small_monte_carlo_p_is_drawn_again_finer():
     assert p_gt == 1 / (1 + R.N_FINE) and p_lt == 1.0  # below 1 / (1 + N_PERM): Holm's levels need it
     coarse = R.two_sample.__wrapped__(a, b, 0.0, n_perm=R.N_PERM, seed=0)
     assert coarse[0] == 1 / (1 + R.N_PERM)
+
+
+def test_near_the_cap_the_p_value_falls_as_seeds_are_added_both_ways():
+    """A method at 500 on every seed against a baseline at 500 but one seed at 480 (and the mirror):
+    a difference of 0.2, far below the margin of 25, which more seeds must be able to show. The
+    floor is the binomial bound on the seeds below the cap, valid for any returns in [0, 500]."""
+    against, mirror = [], []
+    for n in (5, 10, 30, 100, 150):
+        a, b = np.full(n, 500.0), np.r_[np.full(n - 1, 500.0), 480.0]
+        against.append(R.mean_difference(a, b, 25.0, 500.0)[1])
+        mirror.append(R.mean_difference(b, a, 25.0, 500.0)[1])
+        assert against[-1] == pytest.approx(max(st.binom.cdf(1, n, 0.05), 1 / (1 + R.N_FINE)), rel=1e-9)
+    assert all(x > y for x, y in zip(against, against[1:])) and against[-1] < 0.005
+    assert all(x > y for x, y in zip(mirror, mirror[1:])) and mirror[-1] < 0.005
+    assert against[2] > 0.5  # 30 seeds with one off the cap cannot rule out a 5% rate of seeds 500 below it
+    # without a cap (a task with no ceiling) no floor: the tests alone decide
+    a, b = np.full(30, 500.0), np.r_[np.full(29, 500.0), 480.0]
+    assert R.mean_difference(a, b, 25.0)[1] < 0.001
+
+
+def test_the_cap_floor_binds_only_where_the_arm_at_risk_sits_at_the_cap():
+    rng = np.random.default_rng(0)
+    far = np.clip(300 + rng.normal(0, 20, 10), 0, 500)  # the method far below the cap: no floor
+    capped = np.r_[np.full(8, 500.0), 420.0, 380.0]
+    assert R.cap_floor(far, capped, 25.0, 500.0) == (0.0, 0.0)
+    assert R.cap_floor(np.full(10, 500.0), capped, 25.0, 500.0)[1] == pytest.approx(st.binom.cdf(2, 10, 0.05))
+    # non-inferiority ("> -25") of a method near the cap against a baseline at it: the mirror
+    assert R.cap_floor(capped, np.full(10, 500.0), -25.0, 500.0)[0] == pytest.approx(st.binom.cdf(2, 10, 0.05))
+    assert R.cap_floor(capped, np.full(10, 500.0), -25.0, None) == (0.0, 0.0)

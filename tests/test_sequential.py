@@ -130,15 +130,29 @@ def test_a_decided_claim_freezes_only_the_tests_it_decided():
     assert by["f-second"].tests[0].look == 1  # computed afresh at look 2, not frozen as look 1's "inconclusive"
 
 
-def test_a_claim_tied_at_the_cap_stops_asking_for_seeds():
+def test_a_tie_before_the_last_look_keeps_asking_for_seeds_and_is_a_verdict_at_the_last():
     cap = np.full(10, 500.0)
     rng = np.random.default_rng(7)  # s2: on the boundary (a difference of 25), undecided at both looks
     values = {("s1", "m"): cap, ("s1", "b"): cap, ("s2", "m"): 325 + rng.normal(0, 20, 10),
               ("s2", "b"): 300 + rng.normal(0, 20, 10)}
     table = _table(values).assign(return_cap=500.0)
-    table = table[~((table["setting"] == "s1") & (table["seed"] >= 5))]  # the tied arms stopped at 5 seeds
     tied, other = _c("tied", metric="final"), _c("other", settings=("s2",), margin=25.0)
+    # the tied arms stopped at 5 seeds: look 2 cannot happen, the tie is no verdict at look 1
+    short = table[~((table["setting"] == "s1") & (table["seed"] >= 5))]
+    results, done = sequential_claims(short, [tied, other], [5, 10], "pocock", n_boot=0)
+    by = {r.claim.id: r for r in results}
+    assert done == 1 and by["f-tied"].verdict == "inconclusive" and "so far" in by["f-tied"].tests[0].note
     results, done = sequential_claims(table, [tied, other], [5, 10], "pocock", n_boot=0)
     by = {r.claim.id: r for r in results}
-    assert by["f-tied"].verdict == "tied at the cap" and by["f-tied"].look == 0
-    assert by["f-other"].verdict == "inconclusive" and done == 2  # look 2 went ahead without the tied arms
+    assert done == 2 and by["f-tied"].verdict == "tied at the cap" and by["f-tied"].look == 1
+    assert by["f-other"].verdict == "inconclusive"
+
+
+def test_a_baseline_that_leaves_the_cap_after_the_first_look_is_still_tested():
+    # the method always at 500; the baseline at 500 on its first 5 seeds, then far below: the tie at
+    # look 1 was chance, and the improvement is decided at look 2
+    m = np.full(10, 500.0)
+    b = np.r_[np.full(5, 500.0), [200.0, 150.0, 180.0, 220.0, 170.0]]
+    table = _table({("s1", "m"): m, ("s1", "b"): b}).assign(return_cap=500.0)
+    results, done = sequential_claims(table, [_c("up", metric="final", margin=25.0)], [5, 10], "pocock", n_boot=0)
+    assert done == 2 and results[0].verdict == "reproduced" and results[0].look == 1

@@ -23,8 +23,8 @@ from suites.analysis import stats  # noqa: E402
 from suites.analysis.claims import evaluate_claims  # noqa: E402
 from suites.analysis.figures import mean_ci, method_style, save_figure  # noqa: E402
 
-FACTORS = ("demonstrator", "demo_pairs", "demos", "thresholds", "switch_threshold")
-DEMO_FACTORS = ("demonstrator", "demo_pairs", "demos")
+FACTORS = ("demonstrator", "demo_protocol", "demo_pairs", "demos", "thresholds", "switch_threshold")
+DEMO_FACTORS = ("demonstrator", "demo_protocol", "demo_pairs", "demos")
 HEATMAP_METRICS = (("jump_start", "jump-start (first 20 training episodes)"),
                    ("final_eval", "final greedy evaluation"))
 METHOD, BASELINE = "rlbnk_switch", "ppo"
@@ -50,6 +50,9 @@ def resolve(setting: dict, method, task) -> dict:
     eps = setting.get("expert_epsilon") or 0.0
     values = {
         "demonstrator": expert + (f" eps{eps:g}" if eps else ""),
+        # absent: a run from before protocols (the greedy expert); None: the task's default
+        "demo_protocol": setting.get("demo_protocol") or (task.demo_protocol if "demo_protocol" in setting
+                                                          else "greedy"),
         "demo_pairs": int(setting.get("demo_pairs") or task.demo_pairs),
         "demos": setting.get("demos") or "shared",
         "thresholds": setting.get("knowledge_thresholds") or method.thresholds,
@@ -90,6 +93,8 @@ def cells(table: pd.DataFrame, method: str | list[str] = METHOD, used: tuple[str
 
 def cell_name(cell: dict, defaults: dict) -> str:
     parts = [f"{cell['demonstrator']}, {cell['demo_pairs']} pairs"]
+    if cell.get("demo_protocol") not in (None, defaults["demo_protocol"]):
+        parts.append(f"{cell['demo_protocol']} demonstrations")
     if cell.get("demos") not in (None, "shared"):
         parts.append("demonstrations per seed")
     if cell.get("thresholds") not in (None, defaults["thresholds"]):
@@ -116,6 +121,7 @@ def heatmap_figure(table: pd.DataFrame, defaults: dict, out, stem: str = "fig_se
     """Delta(switch - PPO) over demonstrator x demonstration budget at the other factors' defaults;
     '*' marks a difference significant after Holm over the panel's cells (Welch, two-sided, 0.05)."""
     grid = [c for c in cells(table) if c["demos"] == "shared" and c["thresholds"] == defaults["thresholds"]
+            and c["demo_protocol"] == defaults["demo_protocol"]
             and c["switch_threshold"] == defaults["switch_threshold"]]
     experts = list(dict.fromkeys(c["demonstrator"] for c in grid))
     budgets = sorted({c["demo_pairs"] for c in grid})
@@ -158,6 +164,7 @@ def heatmap_figure(table: pd.DataFrame, defaults: dict, out, stem: str = "fig_se
 def lambda_figure(table: pd.DataFrame, defaults: dict, out, stem: str = "fig_sensitivity_lambda") -> str | None:
     """Switch's jump-start and final greedy return against Lambda, per threshold source, with PPO's band."""
     lam = [c for c in cells(table) if c["demonstrator"] == defaults["demonstrator"] and c["demos"] == "shared"
+           and c["demo_protocol"] == defaults["demo_protocol"]
            and c["demo_pairs"] == defaults["demo_pairs"]]
     if len({c["switch_threshold"] for c in lam}) < 2:
         return None
@@ -248,6 +255,7 @@ def findings(regions: list[dict]) -> str:
 def per_seed_demos_table(table: pd.DataFrame, defaults: dict) -> str | None:
     """RLBNK-switch - PPO with one shared demonstration set and with one per seed, at each budget."""
     at_defaults = [c for c in cells(table) if c["thresholds"] == defaults["thresholds"]
+                   and c["demo_protocol"] == defaults["demo_protocol"]
                    and c["switch_threshold"] == defaults["switch_threshold"]]
     shared = {c["demo_pairs"]: c for c in at_defaults
               if c["demos"] == "shared" and c["demonstrator"] == defaults["demonstrator"]}
@@ -273,11 +281,13 @@ def section(per_seed: pd.DataFrame, settings: list[dict], tasks: dict, methods: 
     if table.empty or METHOD not in set(table["method"]):
         return []
     task = tasks[next(s["task"] for s in settings if s.get("factors") is not None)]
-    defaults = resolve({}, methods[METHOD], task)
+    # the defaults: the run's setting that varies nothing (its protocol as the run resolved it)
+    base = next((s for s in settings if s.get("factors") == {}), {"demo_protocol": None})
+    defaults = resolve(base, methods[METHOD], task)
     table.to_csv(out / "sensitivity.csv", index=False, float_format="%.6g")
     lines = ["## Sensitivity", "",
              f"Cells: combinations of the suite's factors; defaults: the {defaults['demonstrator']} demonstrator, "
-             f"{defaults['demo_pairs']} pairs, one demonstration set for all seeds, "
+             f"{defaults['demo_protocol']} protocol, {defaults['demo_pairs']} pairs, one demonstration set for all seeds, "
              f"{defaults['thresholds'].upper()} thresholds, Lambda {defaults['switch_threshold']:g}. PPO sees no "
              "demonstrations, so its one arm is every cell's baseline. Per-seed values with their factors: "
              "`sensitivity.csv`.", ""]

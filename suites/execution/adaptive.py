@@ -1,7 +1,8 @@
 """Adaptive seeds (``run SUITE --seeds auto``): seeds in rounds, added only where claims are undecided.
 
 Round ``k`` brings the arms (setting x method) it runs up to ``n_k`` seeds, the planned looks of
-:func:`suites.analysis.claims.spending.looks` (every ``round_seeds`` up to ``max_seeds``). The
+:func:`planned_looks` (every ``round_seeds`` up to ``max_seeds``, the first at the smallest seed
+count at which the covered claims' families can decide: 7 for Figure 7 under Pocock). The
 first round runs the whole suite. After each round the claims the suite covers are replayed look
 by look with alpha spending (:func:`suites.analysis.claims.sequential_claims`, the same function
 the report calls), and the next round runs only the arms of the claims still undecided. It stops
@@ -26,6 +27,7 @@ import dataclasses
 from pathlib import Path
 
 from suites.analysis.claims import VERDICTS, sequential_claims, undecided
+from suites.analysis.claims.decisive import planned
 from suites.analysis.claims.evaluators import MIN_SEEDS
 from suites.analysis.claims.spending import SPENDING, looks
 from suites.analysis.claims.variants import with_variants
@@ -104,11 +106,19 @@ def check_options(round_seeds: int, max_seeds: int, spending: str) -> list[int]:
                        "max seeds") from None
 
 
+def planned_looks(suite: Suite, round_seeds: int, max_seeds: int, spending: str) -> list[int]:
+    """The looks of an adaptive run of ``suite``: :func:`suites.analysis.claims.decisive.planned`
+    over the claims it covers (the first at the smallest seed count at which their families can
+    decide), after the options are checked."""
+    check_options(round_seeds, max_seeds, spending)
+    return planned(covered_claims(suite), spending, round_seeds, max_seeds)
+
+
 def run_adaptive(suite: Suite, run_dir: Path, *, round_seeds: int = DEFAULT_ROUND_SEEDS,
                  max_seeds: int = DEFAULT_MAX_SEEDS, spending: str = DEFAULT_SPENDING, episodes: int | None = None,
                  smoke: bool = False, resume: bool = False, log=print, **execute_kwargs) -> tuple[Path, list[str]]:
     """Run ``suite`` in rounds of seeds until its claims are decided or ``max_seeds`` is reached."""
-    planned = check_options(round_seeds, max_seeds, spending)
+    planned = planned_looks(suite, round_seeds, max_seeds, spending)
     if planned[0] < MIN_SEEDS:
         log(f"note: a look at {planned[0]} seeds decides nothing (a verdict needs {MIN_SEEDS} seeds per arm); "
             f"--round-seeds {MIN_SEEDS} or more uses every round's alpha")
@@ -116,6 +126,8 @@ def run_adaptive(suite: Suite, run_dir: Path, *, round_seeds: int = DEFAULT_ROUN
     if not claims:
         raise RunError(f"suite {suite.name!r} covers none of the claims in suites/config/claims.toml, so "
                        "--seeds auto has nothing to decide; give a number of seeds")
+    if planned[0] > round_seeds:
+        log(f"first look at {planned[0]} seeds: below it no family of these claims can decide (docs/claims.md)")
     adaptive = {"round_seeds": round_seeds, "max_seeds": max_seeds, "spending": spending, "looks": planned}
     if resume:
         first_round = dataclasses.replace(plan(suite, seeds=planned[0], episodes=episodes, smoke=smoke),
@@ -159,7 +171,7 @@ def _continue_fixed_run(run_dir: Path, first_round) -> None:
     fixed.pop("adaptive")
     if before != fixed:
         raise RunError(f"--resume {run_dir} with --seeds auto: that run was made with {before}; it can become the "
-                       f"first round of this adaptive run only if made with {fixed} (--round-seeds = its seeds)")
+                       f"first round of this adaptive run only if made with {fixed} (its seeds = the first look)")
     manifest["plan"] = key
     manifest["continued_from_fixed_seeds"] = before["seeds"]
     runs.write_manifest(run_dir, manifest)

@@ -32,6 +32,12 @@ def _results() -> str:
     return results_page(PUBLISHED, ROOT)
 
 
+def _conditions() -> str:
+    from suites.pages.conditions import conditions_page
+
+    return conditions_page(PUBLISHED, ROOT)
+
+
 def _catalogue() -> str:
     from suites.definition.claims import load_claims
     from suites.pages.catalogue import catalogue
@@ -57,7 +63,7 @@ def _headline() -> str:
     return headline_block(PUBLISHED)
 
 
-PAGES = {"docs/cli.md": _cli, "docs/results.md": _results}  # whole files
+PAGES = {"docs/cli.md": _cli, "docs/results.md": _results, "docs/conditions.md": _conditions}  # whole files
 BLOCKS = {("docs/claims.md", "claims-catalogue"): _catalogue, ("README.md", "results"): _headline,
           ("docs/performance.md", "rates"): _rates, ("docs/choices.md", "demo-protocols"): _protocols}
 

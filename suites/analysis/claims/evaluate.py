@@ -8,8 +8,9 @@ several claims of a family counts once.
 :func:`sequential_claims` replays the looks of an adaptive run (:mod:`.spending`): at look ``k``
 only the seeds below ``n_k`` count, each family faces the alpha spent at that look, and whatever a
 look decides stays decided: only the tests a look decided are frozen, so a test an open claim shares
-with a decided one is computed afresh at every later look. A claim tied at the cap stops asking for
-seeds (a non-binding stop: it never rejects, so it spends no error rate). The runner and the report
+with a decided one is computed afresh at every later look. A test whose seeds all sit at the cap
+is "tied at the cap" only at the last look; before it, it stays open and asks for seeds (a tie never
+rejects, so waiting spends no error rate, and a tie from 5 seeds cost the near-cap claim its power). The runner and the report
 call the same function on the same records, so they agree on every verdict.
 """
 
@@ -23,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from suites.analysis import stats
+from suites.analysis.claims.decisive import decisive_seeds, family_floor
 from suites.analysis.claims.evaluators import Arms, below, evaluate_element, split, margin_of
 from suites.analysis.claims.hypotheses import pointed_verdict, seeds_for_power
 from suites.analysis.claims.results import DECIDED, ClaimResult, ElementResult
@@ -67,7 +69,8 @@ def _check(per_seed: pd.DataFrame) -> None:
 def _seeds_needed(r: ElementResult, level: float) -> tuple[float, str]:
     """Seeds per arm a fixed-seed run would need for power 0.8 at one-sided ``level`` to reach the
     verdict the estimate points to, if the truth were one margin (``effect_unit``) beyond the
-    boundary on that side, with the spread measured here; nan when that is above the cap."""
+    boundary on that side, with the spread measured here; never fewer than the test needs to reach
+    ``level`` at all (:mod:`.decisive`); nan when that is above the cap."""
     e = r.element
     if r.tied or math.isnan(r.estimate):
         return math.nan, ""
@@ -75,11 +78,31 @@ def _seeds_needed(r: ElementResult, level: float) -> tuple[float, str]:
     if e.hypothesis == "equivalence" and verdict == "not reproduced":
         level /= 2  # its test against is Bonferroni over two sides
     n = seeds_for_power(r.effect_unit, r.sd_unit, level, POWER)
-    return (float(n) if n is not None else math.nan), verdict
+    floor = decisive_seeds(e, level)
+    if n is None or floor is None:
+        return math.nan, verdict
+    return float(max(n, floor)), verdict
+
+
+def _why_open(c: Claim, own: list[ElementResult], res: ClaimResult, floor: int | None, seeds_run: int) -> None:
+    """Why an undecided claim is undecided (``ClaimResult.seeds_reason``), and its seeds needed
+    never at or below the seeds already run."""
+    open_tests = [t for t in own if t.verdict == "inconclusive"]
+    if floor is None or seeds_run < floor:
+        res.seeds_reason, res.seeds_floor = "family", floor
+    elif any(t.sd_unit == 0 or (math.isnan(t.estimate) and not t.tied and not t.note.endswith("so far"))
+             for t in open_tests):
+        res.seeds_reason = "no spread"
+    elif res.seeds_verdict == "inconclusive":
+        res.seeds_reason = "directions"
+    elif not math.isnan(res.seeds_needed) and res.seeds_needed <= seeds_run:
+        res.seeds_reason = "within"  # seeds that would do at a margin's distance did not: it is nearer
+    if res.seeds_reason in ("no spread", "within", "directions"):
+        res.seeds_needed = math.nan
 
 
 def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: State, look: int | None,
-            n_boot: int, seed: int) -> list[ClaimResult]:
+            n_boot: int, seed: int, ties_final: bool = True) -> list[ClaimResult]:
     # Every test of the family keeps its place at every look (so m never shrinks): a decided test
     # by its verdict (p 0 where it was rejected, 1 elsewhere), a test no open claim needs any more
     # as p 1, the others freshly computed on this look's seeds
@@ -105,6 +128,7 @@ def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: 
             return 0.0 if r.verdict == wanted and r.element.key in state.tests else 1.0
         return r.p_for if side == "for" else r.p_against
 
+    floor = family_floor([tests[k].element for k in keys], level)  # below it no test here can reject
     _, adj_for = stats.holm([p_of(tests[k], "for") for k in keys])
     _, adj_against = stats.holm([p_of(tests[k], "against") for k in keys])
     m = len(keys)  # a fixed-seed rerun would test every test of the family
@@ -113,7 +137,10 @@ def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: 
             continue
         r = fresh[k]
         r.p_for_adj, r.p_against_adj, r.level = float(a), float(b), level
-        r.verdict = "not run" if r.missing else test_verdict(r.p_for_adj, r.p_against_adj, level, r.tied)
+        r.verdict = "not run" if r.missing else test_verdict(r.p_for_adj, r.p_against_adj, level,
+                                                             r.tied and ties_final)
+        if r.tied and not ties_final:
+            r.note = "every seed of every arm at the task's largest return so far: more seeds may part them"
         r.look = look if r.verdict in DECIDED else None
         if r.verdict == "inconclusive":
             r.seeds_needed, r.seeds_verdict = _seeds_needed(r, alpha / m)
@@ -133,6 +160,7 @@ def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: 
             res.seeds_verdict = claim_verdict(pointed, c.required)
             needed = [t.seeds_needed for t in open_tests]
             res.seeds_needed = max(needed) if needed and not any(math.isnan(x) for x in needed) else math.nan
+            _why_open(c, own, res, floor, seeds_per_arm(arms, c))
         elif verdict == "not run":
             res.detail = "; ".join(f"{t.element.label}: {t.missing}" for t in own if t.missing)
         out.append(res)
@@ -174,7 +202,7 @@ def _missing_data(arms: Arms, c: Claim) -> str:
 
 
 def _look(arms: Arms, claims, state: State, level_of, look: int | None, n_boot: int,
-          seed: int) -> list[ClaimResult]:
+          seed: int, ties_final: bool = True) -> list[ClaimResult]:
     results = {}
     for family in _families(claims).values():
         ran = []
@@ -186,7 +214,7 @@ def _look(arms: Arms, claims, state: State, level_of, look: int | None, n_boot: 
                 ran.append(c)
         if ran:
             alpha = min(c.alpha for c in ran)
-            for r in _family(arms, ran, level_of(alpha), alpha, state, look, n_boot, seed):
+            for r in _family(arms, ran, level_of(alpha), alpha, state, look, n_boot, seed, ties_final):
                 results[r.claim.id] = r
     return [results[c.id] for c in claims]
 
@@ -238,7 +266,10 @@ def sequential_claims(per_seed: pd.DataFrame, claims: list[Claim], planned: list
         covered = [c for c in open_claims if not _missing_data(arms, c)]
         if k > 0 and any(seeds_per_arm(arms, c) < n for c in covered):
             break
-        results = _look(arms, claims, state, lambda alpha, k=k: level(alpha, k), k, n_boot, seed)
+        # a tie is a verdict only at the last look: seeds all at the cap so far may part later
+        # (a baseline at the cap on 80% of its seeds shows no other seed in 5 a third of the time)
+        results = _look(arms, claims, state, lambda alpha, k=k: level(alpha, k), k, n_boot, seed,
+                        ties_final=k + 1 == len(planned))
         done = k + 1
         for r in results:
             for t in r.tests:

@@ -18,8 +18,9 @@ elsewhere (:mod:`.evaluate`, :mod:`.verdict`).
 
 No test decides with fewer than :data:`MIN_SEEDS` seeds in an arm (in a setting, for slopes), or
 from a statistic without variance (both arms constant): those are "inconclusive" with a note. When
-every value of every arm a two-arm test reads sits at the task's largest return, the test is
-"tied at the cap": the metric cannot tell the methods apart there, whatever the seeds.
+every value of every arm a two-arm test reads sits at the task's largest return, from
+:data:`MIN_SEEDS` seeds on, the test is "tied at the cap": the metric cannot tell the methods apart
+there (an adaptive run asks such a test for more seeds until its last look, :mod:`.evaluate`).
 """
 
 from __future__ import annotations
@@ -122,11 +123,11 @@ def _withhold(r: ElementResult, why: str) -> ElementResult:
 
 def _decide(r: ElementResult, pv, margin: float | None, n_min: int, constant: bool, tied: bool) -> ElementResult:
     """The p-values for and against, unless a guard withholds them."""
+    if n_min < MIN_SEEDS:  # first: a tie is a verdict too, and no verdict comes from fewer seeds
+        return _withhold(r, f"{n_min} seed(s) in an arm; a verdict needs {MIN_SEEDS}")
     if tied:
         r.tied = True
         return _withhold(r, "every seed of every arm at the task's largest return")
-    if n_min < MIN_SEEDS:
-        return _withhold(r, f"{n_min} seed(s) in an arm; a verdict needs {MIN_SEEDS}")
     if constant:
         return _withhold(r, "no variance in either arm: a verdict would rest on a zero standard error")
     r.p_for, r.p_against = pvalues(r.element.hypothesis, pv, margin)
@@ -158,7 +159,8 @@ def compare(df: Arms, e: Element, n_boot: int, seed: int) -> ElementResult:
     r.ci = _ci({s: (a, b)}, _boot_diff, n_boot, seed)
     r.bounds = _bounds(e)
     r.sd_unit = math.sqrt(a.var(ddof=1) + b.var(ddof=1))
-    pv = _oriented(e, lambda c: perm.mean_difference(a, b, c, seed=seed))
+    top = cap(df, s, e.method)
+    pv = _oriented(e, lambda c: perm.mean_difference(a, b, c, None if math.isnan(top) else top, seed=seed))
     tied = at_cap(df, e, [(s, e.method, a), (s, e.baseline, b)])
     return _decide(r, pv, e.margin, min(a.size, b.size), a.var() == 0 and b.var() == 0, tied)
 

@@ -32,6 +32,17 @@ VERDICT_COLORS = {
     "inconclusive": "#999999",     # grey
 }
 OTHER_COLOR = "#000000"
+# an undecided claim whose family cannot decide at the seeds run (``ClaimResult.seeds_reason``) is
+# drawn hollow, apart from one that could and whose estimate lies too near its boundary
+TOO_FEW = "inconclusive: too few seeds for its family"
+WITHIN = "inconclusive: could decide, undecided"
+
+
+def style_of(r: ClaimResult) -> str:
+    """The legend entry a result is drawn as."""
+    if r.verdict != "inconclusive":
+        return r.verdict
+    return TOO_FEW if r.seeds_reason == "family" else WITHIN
 CENTER_LABELS = {
     "mean": "Δ mean",
     "median": "median − level",
@@ -121,6 +132,7 @@ def _draw_panel(ax, key: tuple[str, str], rows: list[ClaimResult]) -> None:
     for i, r in enumerate(rows):
         t, y = r.main, n - 1 - i  # the first result on top
         color = VERDICT_COLORS.get(r.verdict, OTHER_COLOR)
+        hollow = style_of(r) == TOO_FEW
         for b in _bounds(t):
             if math.isfinite(b):
                 ax.plot([b, b], [y - 0.38, y + 0.38], color="0.2", ls=(0, (3, 2)), lw=1.0, zorder=2)
@@ -129,8 +141,12 @@ def _draw_panel(ax, key: tuple[str, str], rows: list[ClaimResult]) -> None:
             # an infinite end (a one-sided interval) runs to the panel's edge
             low = max(low, xlow) if math.isfinite(low) else xlow
             high = min(high, xhigh) if math.isfinite(high) else xhigh
-            ax.plot([low, high], [y, y], color=color, lw=2.2, solid_capstyle="butt", zorder=3)
-        ax.plot(t.difference, y, "o", color=color, mec="white", mew=0.6, ms=6, zorder=4)
+            ax.plot([low, high], [y, y], color=color, lw=1.2 if hollow else 2.2, ls=(0, (2, 1.5)) if hollow else "-",
+                    solid_capstyle="butt", zorder=3)
+        if hollow:
+            ax.plot(t.difference, y, "o", color=color, mfc="white", mec=color, mew=1.3, ms=6, zorder=4)
+        else:
+            ax.plot(t.difference, y, "o", color=color, mec="white", mew=0.6, ms=6, zorder=4)
     ax.set_xlim(xlow, xhigh)
     ax.set_ylim(-0.6, n - 0.4)
     ax.set_yticks(range(n - 1, -1, -1), [row_label(r.claim.id) for r in rows])
@@ -147,10 +163,18 @@ def _legend(fig, results: list[ClaimResult]) -> None:
     counts: dict[str, int] = {}
     for _, rows in panels(results):
         for r in rows:
-            counts[r.verdict] = counts.get(r.verdict, 0) + 1
-    order = [v for v in VERDICT_COLORS if v in counts] + sorted(v for v in counts if v not in VERDICT_COLORS)
-    handles = [Line2D([], [], color=VERDICT_COLORS.get(v, OTHER_COLOR), lw=2.2, marker="o", mec="white", ms=6)
-               for v in order]
+            counts[style_of(r)] = counts.get(style_of(r), 0) + 1
+    styles = [v for v in VERDICT_COLORS if v != "inconclusive"] + [WITHIN, TOO_FEW]
+    order = [v for v in styles if v in counts] + sorted(v for v in counts if v not in styles)
+
+    def handle(v: str) -> Line2D:
+        color = VERDICT_COLORS.get("inconclusive" if v in (WITHIN, TOO_FEW) else v, OTHER_COLOR)
+        if v == TOO_FEW:
+            return Line2D([], [], color=color, lw=1.2, ls=(0, (2, 1.5)), marker="o", mfc="white", mec=color,
+                          mew=1.3, ms=6)
+        return Line2D([], [], color=color, lw=2.2, marker="o", mec="white", ms=6)
+
+    handles = [handle(v) for v in order]
     labels = [f"{v} ({counts[v]})" for v in order]
     handles += [Line2D([], [], color="0.2", ls=(0, (3, 2)), lw=1.0), Line2D([], [], color="0.55", lw=0.8)]
     labels += ["bound of the test", "no effect"]

@@ -66,6 +66,17 @@ def seeds_words(r: ClaimResult) -> str:
     """What more seeds would do for an undecided claim, in words (never inf, never 1e+06)."""
     if r.verdict != "inconclusive":
         return ""
+    if r.seeds_reason == "family":
+        words = (f"this family cannot decide below {r.seeds_floor} seeds per arm" if r.seeds_floor is not None
+                 else f"this family cannot decide below {SEEDS_CAP} seeds per arm")
+        if r.seeds_verdict and r.seeds_verdict != "inconclusive" and not math.isnan(r.seeds_needed):
+            words += f"; ~{int(r.seeds_needed)} seeds per arm for {r.seeds_verdict}"
+        return words
+    if r.seeds_reason == "no spread":
+        return "no seed count planned (no spread: an arm's seeds all alike)"
+    if r.seeds_reason == "within":
+        return ("the estimate lies within the margin of its boundary: the seeds run would do at a margin's "
+                "distance, so no count is planned")
     if not r.seeds_verdict or r.seeds_verdict == "inconclusive":
         return "no seed count planned (its tests point different ways)" if r.seeds_verdict else \
             "no seed count planned (no spread or margin measured)"
@@ -106,7 +117,8 @@ def results_frame(results: list[ClaimResult]) -> pd.DataFrame:
         base = dict(id=c.id, section=c.section, figure=c.figure, kind=c.kind, hypothesis=c.hypothesis,
                     metric=c.metric, protocol=c.protocol, margin=c.margin, required=c.required,
                     claim_verdict=r.verdict, claim_look=r.look, claim_seeds=r.seeds, cap_reached=r.cap_reached,
-                    claim_seeds_needed=r.seeds_needed, claim_seeds_verdict=r.seeds_verdict)
+                    claim_seeds_needed=r.seeds_needed, claim_seeds_verdict=r.seeds_verdict,
+                    claim_seeds_reason=r.seeds_reason, claim_seeds_floor=r.seeds_floor)
         if not r.tests:
             rows.append({**base, "detail": r.detail})
         for t in r.tests:

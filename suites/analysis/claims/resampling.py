@@ -209,15 +209,46 @@ def bootstrap_t(a: np.ndarray, b: np.ndarray, c: float, n_perm: int = N_PERM, se
     scale = max(float(np.abs(np.concatenate([a, b])).max()), 1e-300)
     obs = float(_welch_t(np.array([d - c]), np.array([a.var(ddof=1)]), np.array([b.var(ddof=1)]),
                          a.size, b.size, scale)[0])
-    null = _welch_t(*_resampled_moments(a, b, n_perm, seed), a.size, b.size, scale)
+    diff, va, vb = _resampled_moments(a, b, n_perm, seed)
+    null = _welch_t(diff, va, vb, a.size, b.size, scale)
+    se = math.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size)
+    if se > 1e-9 * scale:  # a resample that drew none of an arm's rare values: studentized by the data's se
+        flat = va / a.size + vb / b.size <= 1e-12 * scale * scale
+        null = np.where(flat, diff / se, null)
     return _p(null, obs, exact=False)
 
 
-def mean_difference(a: np.ndarray, b: np.ndarray, c: float, n_perm: int = N_PERM, seed: int = 0) -> tuple[float, float]:
+def cap_floor(a: np.ndarray, b: np.ndarray, c: float, cap: float | None) -> tuple[float, float]:
+    """Lower bounds on the p-values of "> c" and "< c" from the seeds below a cap (0 where none binds).
+
+    Returns lie in [0, cap] (CartPole pays 1 a step), so a seed falls at most ``cap`` below it. The
+    null of "< c" is ``mean(a) - mean(b) >= c``; as ``mean(a) <= cap`` it needs the baseline's mean
+    shortfall below the cap to be at least ``c``, so its seeds fall below the cap at a rate of at
+    least ``q = c / cap``, and ``k`` or fewer of ``n`` below it has probability at most
+    ``P(Bin(n, q) <= k)``: a p-value valid for any distribution of the baseline's returns. It binds
+    where the method sits within ``c`` of the cap, where the other tests rest on the baseline's few
+    bad seeds (4 of 5 at 500 and one at 480 say little of the next bad seed). The mirror bounds
+    "> c" (``c < 0``: non-inferiority) for a baseline within ``-c`` of the cap."""
+    if cap is None or not math.isfinite(cap) or cap <= 0:
+        return 0.0, 0.0
+    tol = 1e-9 * max(1.0, abs(cap))
+    below_a, below_b = int(np.sum(a < cap - tol)), int(np.sum(b < cap - tol))
+    floor_for = floor_against = 0.0
+    if c > 0 and a.mean() >= cap - c and below_b < b.size:
+        floor_against = float(st.binom.cdf(below_b, b.size, min(1.0, c / cap)))
+    if c < 0 and b.mean() >= cap + c and below_a < a.size:
+        floor_for = float(st.binom.cdf(below_a, a.size, min(1.0, -c / cap)))
+    return floor_for, floor_against
+
+
+def mean_difference(a: np.ndarray, b: np.ndarray, c: float, cap: float | None = None, n_perm: int = N_PERM,
+                    seed: int = 0) -> tuple[float, float]:
     """The two-sample test of the module's docstring: the larger p-value of the permutation and the
-    bootstrap-t tests, side by side."""
+    bootstrap-t tests, side by side, and of :func:`cap_floor` where the task has a cap."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     perm, boot = two_sample(a, b, c, n_perm=n_perm, seed=seed), bootstrap_t(a, b, c, n_perm=n_perm, seed=seed)
-    return max(perm[0], boot[0]), max(perm[1], boot[1])
+    floor = cap_floor(a, b, c, cap)
+    return max(perm[0], boot[0], floor[0]), max(perm[1], boot[1], floor[1])
 
 
 def sign_test(x: np.ndarray, c: float) -> tuple[float, float]:

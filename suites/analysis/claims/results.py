@@ -57,6 +57,11 @@ class ClaimResult:
     detail: str = ""
     seeds_needed: float = math.nan
     seeds_verdict: str = ""
+    # why an undecided claim is undecided: "family" (its family cannot decide below `seeds_floor`
+    # seeds per arm), "within" (it could, and its estimate lies within a margin of the boundary),
+    # "no spread" (nothing to plan at), "directions" (its tests point different ways); "" otherwise
+    seeds_reason: str = ""
+    seeds_floor: int | None = None
     look: int | None = None           # the round at which the verdict was reached (adaptive runs)
     seeds: int | None = None          # seeds per arm at that round
     cap_reached: bool = False

@@ -34,7 +34,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats as st
 
-from suites.analysis.claims.evaluate import sequential_claims
+from suites.analysis.claims.decisive import planned
+from suites.analysis.claims.evaluate import evaluate_claims, sequential_claims
 from suites.analysis.claims.spending import looks
 from suites.definition.claims import Claim
 
@@ -163,8 +164,9 @@ def run(arms: dict, claims: list[Claim], reps: int, rule: str = "pocock", seed: 
     """(verdicts ``(reps, claims)``, seeds used ``(reps, claims)``) of the adaptive procedure."""
     rng = np.random.default_rng(seed)
     verdicts, seeds = [], []
+    looks_ = planned(claims, rule, PLANNED[1] - PLANNED[0], PLANNED[-1])  # the runner's looks for these claims
     for _ in range(reps):
-        results, _ = sequential_claims(table(rng, arms, cap=cap), claims, PLANNED, rule, n_boot=0)
+        results, _ = sequential_claims(table(rng, arms, cap=cap), claims, looks_, rule, n_boot=0)
         verdicts.append([r.verdict for r in results])
         seeds.append([r.seeds if r.seeds is not None else PLANNED[-1] for r in results])
     return np.array(verdicts), np.array(seeds)
@@ -212,6 +214,43 @@ def near_cap(reps: int, rule: str, seed: int = 0) -> dict[str, Rate]:
             "power": Rate(int(np.sum(verdicts[:, 0] == "reproduced")), reps)}
 
 
+CAPPED_SD = 400.0 / math.sqrt(12)  # the capped baseline of capped_power: uniform on [100, 500]
+FIGURE_TESTS = 24  # the main job's family (Figure 7)
+
+
+def capped_power(reps: int, rule: str, seed: int = 0) -> dict:
+    """Power of one mean claim on capped data one SD beyond its margin: the baseline uniform on
+    [100, 500] (mean 300, SD 115), the method at 500 on 70% of its seeds and uniform below (mean
+    300 + 25 + 115); superiority at margin 25. Alone at fixed 5, 7, 10, 20, 30 seeds (alpha 0.05),
+    and in a family of 24 (the main job's; the other 23 on their boundary) adaptive from the main
+    job's first look to 30 seeds."""
+    claim = FAMILY[0]
+    arms = {("s_superiority", "m"): _mean_arm("capped", 300.0 + MARGIN + CAPPED_SD),
+            ("s_superiority", "b"): Arm("capped", 0.0)}
+    rng = np.random.default_rng(seed)
+    out: dict = {}
+    for n in (5, 7, 10, 20, 30):
+        hits = sum(evaluate_claims(table(rng, arms, n=n, cap=CAP), [claim], n_boot=0)[0].verdict == "reproduced"
+                   for _ in range(reps))
+        out[f"alone, {n} seeds"] = Rate(int(hits), reps)
+    family = [claim] + [_claim(f"null-{i}", settings=(f"n{i}",)) for i in range(FIGURE_TESTS - 1)]
+    family_arms = dict(arms)
+    for i in range(FIGURE_TESTS - 1):
+        family_arms[(f"n{i}", "m")] = _mean_arm("capped", BASE + MARGIN)
+        family_arms[(f"n{i}", "b")] = _mean_arm("capped", BASE)
+    looks_ = planned(family, rule, PLANNED[1] - PLANNED[0], PLANNED[-1])
+    at_first, decided = 0, []
+    for _ in range(reps):
+        r = sequential_claims(table(rng, family_arms, cap=CAP), family, looks_, rule, n_boot=0)[0][0]
+        if r.verdict == "reproduced":
+            at_first += r.look == 0
+            decided.append(r.seeds)
+    out[f"in 24, first look ({looks_[0]} seeds)"] = Rate(int(at_first), reps)
+    out[f"in 24, adaptive to {PLANNED[-1]}"] = Rate(len(decided), reps)
+    out["mean seeds when decided"] = float(np.mean(decided)) if decided else math.nan
+    return out
+
+
 # ------------------------------------------------------------------------------ the suite's own data
 def _compare_claims(claims: list[Claim], per_seed: pd.DataFrame) -> list[Claim]:
     """The compare claims whose every arm has the claim's metric in ``per_seed``."""
@@ -254,7 +293,8 @@ def suite_null(per_seed: pd.DataFrame, claims: list[Claim], reps: int, rule: str
         frame = pd.concat([pd.DataFrame({"setting": s, "method": m, "seed": np.arange(n),
                                          "return_cap": cap.get(s, np.nan), **cols[(s, m)]}) for s, m in arms],
                           ignore_index=True)
-        results, _ = sequential_claims(frame, chosen, PLANNED, rule, n_boot=0)
+        results, _ = sequential_claims(frame, chosen, planned(chosen, rule, PLANNED[1] - PLANNED[0], PLANNED[-1]),
+                                       rule, n_boot=0)
         r_false = [r.verdict == "reproduced" and (r.claim.hypothesis == "superiority") for r in results]
         nr_false = [r.verdict == "not reproduced" and (r.claim.hypothesis != "superiority" or
                                                       r.claim.metric == "episodes_to_solved") for r in results]
@@ -307,6 +347,8 @@ def _task(job: tuple) -> tuple:
     kind, dist, scenario, rule, reps, seed, extra = job
     if kind == "near-cap":
         return job, near_cap(reps, rule, seed), None
+    if kind == "capped-power":
+        return job, capped_power(reps, rule, seed), None
     if kind == "suite":
         rates, n = suite_null(extra, _registry(), reps, rule, seed)
         return job, rates, n
@@ -341,6 +383,7 @@ def jobs(reps: int, rules: tuple[str, ...], tables: dict[str, pd.DataFrame], qui
         for t, (name, table) in enumerate(tables.items()):
             out.append(("suite", name, "pooled", rule, max(reps // 2, 20) if quick else reps, 100 * r + 60 + t, table))
     if synthetic and not quick:
+        out.append(("capped-power", "capped", "for", rules[0], reps, 900, None))
         for dist in ("normal", "t3"):
             for sc in ("for", "against"):
                 out.append(("power", dist, sc, rules[0], reps, 1000 + len(out), None))
@@ -384,7 +427,7 @@ def markdown(done: list[tuple], reps: int) -> str:
              "|---|---|---|---|---|---|"]
     for job, rates, extra in done:
         kind, dist, scenario, rule, n = job[:5]
-        if kind == "power":
+        if kind in ("power", "capped-power"):
             continue
         note = ""
         if kind == "null":
@@ -409,4 +452,14 @@ def markdown(done: list[tuple], reps: int) -> str:
         out += ("\nPower: the share of replications that reached the right verdict (mean seeds per arm when it "
                 "was decided, the cap otherwise), one standard deviation (20) beyond each test's boundary; "
                 "spread: an SD ratio of 0.5 (for) or 1 (against) around its boundary 0.8.\n\n" + "\n".join(rows) + "\n")
+    for job, rates, _ in (d for d in done if d[0][0] == "capped-power"):
+        rates = dict(rates)
+        mean_seeds = rates.pop("mean seeds when decided")
+        out += (f"\nPower on capped data ({job[3]} spending): one mean claim one SD (115) beyond its margin of "
+                "25, the baseline uniform on [100, 500], the method at 500 on 70% of its seeds; alone at a fixed "
+                "seed count (alpha 0.05), and in a family of 24 (the main job's; the 23 others on their "
+                "boundary) from the main job's first look, adaptive to 30 seeds "
+                f"(mean seeds per arm when decided: {mean_seeds:.1f}):\n\n"
+                "| " + " | ".join(rates) + " |\n|" + "---|" * len(rates) + "\n| "
+                + " | ".join(str(r) for r in rates.values()) + " |\n")
     return out

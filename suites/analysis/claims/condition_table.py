@@ -1,0 +1,207 @@
+"""Claim x condition -> verdict: does a Figure 7 (CartPole) verdict change with a silent choice?
+
+A *condition* is what one arm of a claim ran with: the episode limit (CartPole-v1's 500 steps or the
+authors' v0 200), the training budget and, for a method that reads demonstrations, the protocol,
+demonstrator, pairs and whether each seed has its own set; for a knowledge-using method the
+thresholds' source and Lambda too (docs/choices.md). Any normal-reward CartPole setting of any run
+supplies conditions: the main job gives the defaults, ``cartpole_v0`` the 200-step limit, the
+sensitivity suite one factor at a time at 300 episodes.
+
+In each condition a claim is tested alone, with its own test, margin and alpha (a v0 copy with the
+margins rescaled as :mod:`.variants` does): this maps where a verdict holds. It is not the run's
+verdict, whose Holm family spans every claim of the run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pandas as pd
+
+from suites.analysis.claims.evaluate import evaluate_claims
+from suites.analysis.claims.variants import with_variants
+
+# in the order a column's name lists them; what differs from the defaults names the column
+FIELDS = ("episode_limit", "budget", "demo_protocol", "demonstrator", "demo_pairs", "demos", "thresholds",
+          "switch_threshold")
+DEMO_FIELDS = ("demo_protocol", "demonstrator", "demo_pairs", "demos")
+BASE = "cartpole"
+
+
+def figure7_claims(claims: list) -> list:
+    """The claims about the CartPole normal-reward setting alone (Figure 7(a))."""
+    return [c for c in claims if c.settings == (BASE,)]
+
+
+def is_plain(setting: dict, task) -> bool:
+    """A normal-reward setting of CartPole or a variant of it: no sparse reward, noise or changed physics."""
+    base = task.variant_of or task.name
+    physics = setting.get("physics") or {}
+    return (base == BASE and not setting.get("sparse_T") and not setting.get("noise")
+            and physics == (setting.get("source_physics") or physics)
+            and all(float(v) == 1.0 for v in physics.values()) and setting.get("obs_norm", "none") == "none")
+
+
+def depends_on(method) -> tuple[str, ...]:
+    out = ("episode_limit", "budget")
+    if method.needs_demos:
+        out += DEMO_FIELDS
+    if method.needs_knowledge:
+        out += ("thresholds",)
+    if method.guide == "switch":
+        out += ("switch_threshold",)
+    return out
+
+
+def arm_conditions(setting: dict, method, task) -> dict:
+    """The condition one (setting, method) ran under; None for what the method does not depend on."""
+    run_as = method
+    if setting.get("switch_threshold") is not None and method.guide == "switch":
+        run_as = dataclasses.replace(run_as, threshold=float(setting["switch_threshold"]))
+    if setting.get("knowledge_thresholds") and method.needs_knowledge:
+        run_as = dataclasses.replace(run_as, thresholds=setting["knowledge_thresholds"])
+    eps = float(setting.get("expert_epsilon") or 0.0)
+    # absent: a run from before protocols (the greedy expert); None: the task's default
+    protocol = setting.get("demo_protocol") or (task.demo_protocol if "demo_protocol" in setting else "greedy")
+    values = {"episode_limit": int(task.max_episode_steps), "budget": int(setting["episodes"]),
+              "demo_protocol": protocol,
+              "demonstrator": (setting.get("expert") or task.expert) + (f" eps{eps:g}" if eps else ""),
+              "demo_pairs": int(setting.get("demo_pairs") or task.demo_pairs),
+              "demos": setting.get("demos") or "shared", "thresholds": run_as.thresholds,
+              "switch_threshold": float(run_as.threshold)}
+    used = depends_on(method)
+    return {k: (v if k in used else None) for k, v in values.items()}
+
+
+def arms(per_seed: pd.DataFrame, settings: list[dict], tasks: dict, methods: dict) -> pd.DataFrame:
+    """One row per (setting, method, seed) of the run's plain CartPole settings, with its condition."""
+    by_name = {s["name"]: s for s in settings}
+    rows = []
+    for (name, method), group in per_seed.groupby(["setting", "method"], sort=False):
+        s = by_name.get(name)
+        if s is None or method not in methods or s["task"] not in tasks or not is_plain(s, tasks[s["task"]]):
+            continue
+        # the budget the seeds ran (a run's --episodes overrides its settings'), from the records
+        ran = dict(s, episodes=int(group["episodes"].max())) if group.get("episodes", pd.Series()).notna().any() else s
+        rows.append(group.assign(task=s["task"], **arm_conditions(ran, methods[method], tasks[s["task"]])))
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def _arm(table: pd.DataFrame, method: str, task: str, cell: dict) -> pd.DataFrame:
+    sub = table[(table["method"] == method) & (table["task"] == task)]
+    for k, v in cell.items():
+        if v is not None and sub[k].notna().any():
+            sub = sub[sub[k] == v]
+    return sub.drop_duplicates("seed")  # one condition two settings share counts once
+
+
+def _claim_on(claim, task: str, tasks: dict):
+    """``claim`` as tested on ``task`` (a variant: margins rescaled, setting renamed ``task``)."""
+    if task == BASE:
+        return claim
+    copies = with_variants([claim], [{"name": task, "task": task, "claims_as": BASE}], tasks)
+    return copies[-1]
+
+
+def verdicts(per_seed: pd.DataFrame, settings: list[dict], claims: list, tasks: dict, methods: dict,
+             run: str = "") -> list[dict]:
+    """Each Figure 7 claim tested alone in each condition of one run where all its arms ran."""
+    table = arms(per_seed, settings, tasks, methods)
+    if table.empty:
+        return []
+    out = []
+    for claim in figure7_claims(claims):
+        names = sorted({e.method for e in claim.elements()} | {e.baseline for e in claim.elements() if e.baseline})
+        if not all(n in methods for n in names):
+            continue
+        used = tuple(f for f in FIELDS if any(f in depends_on(methods[n]) for n in names))
+        sub = table[table["method"].isin(names)]
+        for task in dict.fromkeys(sub["task"]):
+            for values in sub[sub["task"] == task][list(used)].drop_duplicates().itertuples(index=False):
+                cell = dict(zip(used, values))
+                if any(v is None or v != v for v in cell.values()):
+                    continue  # a row of the one method that does not depend on a field
+                parts = [_arm(table, n, task, cell) for n in names]
+                if any(len(p) < 2 for p in parts):
+                    continue
+                tested = _claim_on(claim, task, tasks)
+                frame = pd.concat(parts, ignore_index=True).assign(setting=tested.settings[0])
+                result = evaluate_claims(frame, [tested], n_boot=0)[0]
+                main = result.main
+                out.append({"claim": claim.id, "run": run, **{f: cell.get(f) for f in FIELDS},
+                            "verdict": result.verdict,
+                            "estimate": main.estimate if main is not None else math.nan,
+                            "seeds": min(len(p) for p in parts)})
+    return out
+
+
+def defaults_of(tasks: dict, methods: dict, episodes: int) -> dict:
+    """The defaults' condition: the task's own (episode limit, demonstrations), RLBNK-switch's
+    (thresholds, Lambda), ``episodes`` (the main job's budget)."""
+    return arm_conditions({"episodes": episodes, "demo_protocol": None}, methods["rlbnk_switch"], tasks[BASE])
+
+
+WORDS = {"episode_limit": lambda v: f"{v}-step episodes", "budget": lambda v: f"{v} episodes",
+             "demo_protocol": lambda v: f"{v} demonstrations", "demonstrator": lambda v: f"{v} demonstrator",
+             "demo_pairs": lambda v: f"{v} pairs", "demos": lambda v: "a set per seed" if v == "per_seed" else "one set for all seeds",
+             "thresholds": lambda v: "Table 2 thresholds" if v == "paper" else f"{v.upper()} thresholds",
+             "switch_threshold": lambda v: f"Lambda {v:g}"}
+
+
+def describe(row: dict) -> str:
+    """Every field of a condition, in words."""
+    return ", ".join(WORDS[f](row[f]) for f in FIELDS if row.get(f) is not None and row[f] == row[f])
+
+
+def label(row: dict, defaults: dict) -> str:
+    """A condition's name: what differs from the defaults ('defaults' where nothing does)."""
+    parts = [WORDS[f](row[f]) for f in FIELDS if row.get(f) is not None and row[f] == row[f]
+             and row[f] != defaults.get(f)]
+    return ", ".join(parts) or "defaults"
+
+
+SHORT = {"reproduced": "reproduced", "not reproduced": "NOT reproduced", "inconclusive": "inconclusive",
+         "tied at the cap": "tied at the cap"}
+
+
+def table(rows: list[dict], defaults: dict) -> pd.DataFrame:
+    """Long form: claim, condition, verdict, estimate, seeds, run; and ``changes``: the verdict
+    differs from the claim's verdict at the defaults (NaN where the defaults did not run)."""
+    frame = pd.DataFrame(rows)
+    if frame.empty:
+        return frame
+    frame["condition"] = [label(r, defaults) for r in frame.to_dict("records")]
+    frame = frame.drop_duplicates(["claim", "condition"])  # the same condition in two runs: the first run's
+    at_default = frame[frame["condition"] == "defaults"].set_index("claim")["verdict"]
+    frame["changes"] = [(v != at_default[c]) if c in at_default.index else math.nan
+                        for c, v in zip(frame["claim"], frame["verdict"])]
+    return frame[["claim", "condition", "verdict", "estimate", "seeds", "run", "changes"]]
+
+
+def markdown(frame: pd.DataFrame) -> str:
+    """One row per condition, one column per claim: the verdict and its estimate; a change from the
+    defaults' verdict is in bold."""
+    if frame.empty:
+        return "No run has a normal-reward CartPole setting with a claim's arms.\n"
+    claims = list(dict.fromkeys(frame["claim"]))
+    conditions = list(dict.fromkeys(["defaults", *frame["condition"]]))
+    conditions = [c for c in conditions if c in set(frame["condition"])]
+    cells = {(r["claim"], r["condition"]): r for r in frame.to_dict("records")}
+    lines = ["| condition | " + " | ".join(f"`{c.removeprefix('fig7-cartpole-')}`" for c in claims) + " |", "|---|" + "---|" * len(claims)]
+    for cond in conditions:
+        row = []
+        for c in claims:
+            r = cells.get((c, cond))
+            if r is None:
+                row.append("")
+                continue
+            text = SHORT.get(r["verdict"], r["verdict"])
+            if r["estimate"] == r["estimate"]:
+                text += f" ({r['estimate']:+.1f}, n={r['seeds']})"
+            row.append(f"**{text}**" if r["changes"] in (True,) else text)  # NaN: no defaults to differ from
+        lines.append(f"| {cond} | " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["verdicts", "defaults_of", "describe", "table", "markdown", "label", "arms", "arm_conditions", "figure7_claims", "is_plain"]
