@@ -50,13 +50,32 @@ def test_each_claim_is_tested_alone_in_each_condition_and_a_change_is_flagged(re
     assert final.loc["defaults", "verdict"] == "reproduced" and final.loc["defaults", "estimate"] == pytest.approx(
         150, abs=5)
     assert final.loc["greedy demonstrations", "verdict"] == "not reproduced"
-    assert bool(final.loc["greedy demonstrations", "changes"]) and not bool(final.loc["defaults", "changes"])
+    assert final.loc["greedy demonstrations", "changes"] == True  # noqa: E712
+    assert pd.isna(final.loc["defaults", "changes"]) and (final["against"] == "defaults").all()
     assert final.loc["200-step episodes", "verdict"] == "reproduced"
     assert (final["seeds"] == 8).all() and (final["run"] == "r").all()
     # a claim whose arms did not run (DQfD, RLBNK-concat) has no row
     assert not {"fig7-cartpole-dqfd-over-concat", "fig7-cartpole-concat-final"} & set(frame["claim"])
     text = ct.markdown(frame)
     assert "| greedy demonstrations |" in text and "**NOT reproduced" in text and "`switch-final`" in text
+
+
+def test_a_condition_at_another_budget_is_held_against_the_defaults_at_that_budget(registry):
+    tasks, methods, claims = registry
+    rng = np.random.default_rng(3)
+    short = [{"name": "sens", "task": "cartpole", "episodes": 300, "demo_protocol": "sampled"},
+             {"name": "sens-greedy", "task": "cartpole", "episodes": 300, "demo_protocol": "greedy"}]
+    # at 300 episodes the switch is 150 below PPO with either protocol: the protocol changes nothing there
+    data = pd.DataFrame([row(name, m, s, lvl, rng, episodes=300) for s in range(8) for name in ("sens", "sens-greedy")
+                         for m, lvl in (("ppo", 200), ("rlbnk_switch", 50))])
+    rows = ct.verdicts(per_seed(np.random.default_rng(0)), settings(), claims, tasks, methods, run="main")
+    rows += ct.verdicts(data, short, claims, tasks, methods, run="sens")
+    frame = ct.table(rows, ct.defaults_of(tasks, methods, 1000))
+    final = frame[frame["claim"] == "fig7-cartpole-switch-final"].set_index("condition")
+    assert final.loc["300 episodes", "against"] == "defaults" and final.loc["300 episodes", "changes"] == True  # noqa
+    assert final.loc["300 episodes, greedy demonstrations", "against"] == "300 episodes"
+    assert final.loc["300 episodes, greedy demonstrations", "changes"] == False  # noqa: E712
+    assert "| 300 episodes, greedy demonstrations | 300 episodes |" in ct.markdown(frame)
 
 
 def test_the_200_step_copy_rescales_the_margin(registry):

@@ -51,7 +51,8 @@ def test_a_claim_its_family_cannot_decide_is_drawn_hollow_and_counted_apart(tmp_
     def spy(fig, out, stem):
         ax = fig.axes[0]
         points = [line for line in ax.get_lines() if line.get_marker() == "o"]
-        drawn.append(([line.get_markerfacecolor() for line in points], [t.get_text() for t in fig.legends[0].get_texts()]))
+        drawn.append(([line.get_markerfacecolor() for line in points],
+                      [t.get_text() for t in fig.legends[0].get_texts()]))
         real_save(fig, out, stem)
 
     monkeypatch.setattr(forest, "save_figure", spy)

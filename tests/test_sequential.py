@@ -142,6 +142,7 @@ def test_a_tie_before_the_last_look_keeps_asking_for_seeds_and_is_a_verdict_at_t
     results, done = sequential_claims(short, [tied, other], [5, 10], "pocock", n_boot=0)
     by = {r.claim.id: r for r in results}
     assert done == 1 and by["f-tied"].verdict == "inconclusive" and "so far" in by["f-tied"].tests[0].note
+    assert by["f-tied"].seeds_reason == "cap so far"
     results, done = sequential_claims(table, [tied, other], [5, 10], "pocock", n_boot=0)
     by = {r.claim.id: r for r in results}
     assert done == 2 and by["f-tied"].verdict == "tied at the cap" and by["f-tied"].look == 1

@@ -5,15 +5,17 @@ per method:
      upper bound of (new - reference) lies below -margin * |reference mean| (the method is
      confidently worse by more than the margin; seed noise alone does not fail it);
    - a throughput floor on *relative speed*: each block's env steps/s (all its seeds' steps over its
-     wall time, less the time its greedy evaluation checkpoints took) divided by the rate of a fixed calibration workload (``suites.execution.calibration``)
-     timed in the same worker just before and after it. The median relative speed must stay above
-     ``floor`` x the reference's. A machine that is slower or busy slows the calibration alike, so
-     only the learner's own slowdown fails it -- mostly: a block lasts seconds, and one block's ratio
-     moved by 0.49-1.84x between gate runs on one idle machine, so a speed failure is rerun (up to
-     ``SPEED_RUNS`` runs; the best run is judged: a slower code is slow in every run, a busy moment is
-     not), and the reference is the per-seed median of ``SPEED_RUNS`` runs. Only on the reference's CPU identity, though: another
-     CPU runs the learners and the workload at other ratios (a Zen 4 ran PPO's relative speed at 1.8x
-     an Intel Xeon's, DQfD's at 2.4x), so there the floor is reported as not checked.
+     wall time, less the time its greedy evaluation checkpoints took) divided by the rate of a fixed
+     calibration workload (``suites.execution.calibration``) timed in the same worker just before
+     and after it. The median relative speed must stay above ``floor`` x the reference's. A machine
+     that is slower or busy slows the calibration alike, so mostly only the learner's own slowdown
+     fails it; but a block lasts seconds, and for one code one method's ratio to the reference came
+     out between 0.49 (a CI run) and 1.84 (an idle machine of the reference's type). So a speed
+     failure alone reruns the gate (up to ``SPEED_RUNS`` runs, the best judged: a slower code is
+     slow in every run, a busy moment is not), and the reference's speeds are each seed's median of
+     ``SPEED_RUNS`` runs. Speed is judged only on the reference's CPU identity: another CPU runs
+     the learners and the workload at other ratios (a Zen 4 ran PPO's relative speed at 1.8x an
+     Intel Xeon's, DQfD's at 2.4x), so there the floor is reported as not checked.
 
 ``python -m suites check`` (:mod:`suites.check`) runs the suites, then :func:`judge` compares.
 """

@@ -287,7 +287,8 @@ def section(per_seed: pd.DataFrame, settings: list[dict], tasks: dict, methods: 
     table.to_csv(out / "sensitivity.csv", index=False, float_format="%.6g")
     lines = ["## Sensitivity", "",
              f"Cells: combinations of the suite's factors; defaults: the {defaults['demonstrator']} demonstrator, "
-             f"{defaults['demo_protocol']} protocol, {defaults['demo_pairs']} pairs, one demonstration set for all seeds, "
+             f"{defaults['demo_protocol']} protocol, {defaults['demo_pairs']} pairs, one demonstration set for all "
+             "seeds, "
              f"{defaults['thresholds'].upper()} thresholds, Lambda {defaults['switch_threshold']:g}. PPO sees no "
              "demonstrations, so its one arm is every cell's baseline. Per-seed values with their factors: "
              "`sensitivity.csv`.", ""]

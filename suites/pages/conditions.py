@@ -62,13 +62,17 @@ def conditions_page(published: Path, root: Path) -> str:
              "with its margins rescaled, as the report's stand-in claims are), where every arm has 2 seeds or more. "
              "So this maps where a verdict holds; it is not a run's verdict, whose Holm family spans all of that "
              "run's claims ([results.md](results.md)). Cell: the verdict (the estimate, oriented so that positive is "
-             "the claim's way; n = seeds in the smaller arm); **bold**: it differs from the claim's verdict at the "
-             "defaults. A condition that two runs share is taken from the first run listed below.", ""]
+             "the claim's way; n = seeds in the smaller arm); **bold**: it differs from the claim's verdict in the "
+             "condition it is held against: the defaults at its own budget and episode limit where a run has "
+             "them (the sensitivity suite's cells against its 300-episode defaults, so that a factor's effect is "
+             "not the budget's), else the defaults. A condition that two runs share is taken from the first run "
+             "listed below.", ""]
     if frame.empty:
         return "\n".join(lines + ["No published run has a normal-reward CartPole setting with a claim's arms yet.", ""])
-    changed = frame[frame["changes"] == True]  # noqa: E712 (NaN where the defaults did not run)
-    lines += [f"{len(frame)} tests in {frame['condition'].nunique()} condition(s); {len(changed)} of them differ "
-              "from their claim's verdict at the defaults.", ""]
+    changed = frame[frame["changes"] == True]  # noqa: E712 (NaN where the reference did not run the claim)
+    held = int(frame["changes"].notna().sum())
+    lines += [f"{len(frame)} tests in {frame['condition'].nunique()} condition(s); {len(changed)} of the {held} "
+              "held against another condition differ from its verdict.", ""]
     lines += [ct.markdown(frame), "Claims (their text: [claims.md](claims.md)):", ""]
     lines += [f"- `{c.removeprefix('fig7-cartpole-')}` (`{c}`): {next(k.text for k in claims if k.id == c)}"
               for c in dict.fromkeys(frame["claim"])]

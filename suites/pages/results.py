@@ -25,12 +25,68 @@ def published_runs(published: Path) -> list[Path]:
     return sorted(found, key=rank)
 
 
+def verdict_counts(claims: pd.DataFrame) -> str:
+    """'3 reproduced, 1 not reproduced, ...' over a claims.csv's claims."""
+    counts = claims.drop_duplicates("id")["claim_verdict"].value_counts()
+    return ", ".join(f"{int(counts[v])} {v}" for v in VERDICTS if v in counts)
+
+
 def headline_block(published: Path) -> str:
-    """The README's block: the main published run's headline.md, as it is (the test compares them)."""
+    """The README's block: the main published run's headline.md, as it is (the test compares them),
+    and that run's verdict counts."""
     runs = [p for p in published_runs(published) if (p / "report" / "headline.md").exists()]
     if not runs:
         return "No run is published yet (`python -m suites publish RUN_DIR`).\n"
-    return (runs[0] / "report" / "headline.md").read_text()
+    text = (runs[0] / "report" / "headline.md").read_text()
+    claims = runs[0] / "report" / "claims.csv"
+    if claims.exists():
+        m = json.loads((runs[0] / "manifest.json").read_text())
+        text += (f"\nThe main result, `results/published/{runs[0].name}` (`{run_command(m)}`): "
+                 f"{verdict_counts(pd.read_csv(claims))} among the registry's claims "
+                 "([docs/results.md](docs/results.md)).\n")
+    return text
+
+
+def all_claims_table(published: Path) -> list[str]:
+    """One row per claim of the registry: its verdict in the first published run (main run first)
+    that tested it, the estimate of its deciding test with the 95% CI against its bounds, the seeds
+    per arm, the run."""
+    from suites.definition.claims import load_claims
+
+    tested: dict[str, tuple[str, pd.Series, int]] = {}
+    for folder in published_runs(published):
+        path = folder / "report" / "claims.csv"
+        if not path.exists():
+            continue
+        frame = pd.read_csv(path)
+        if "difference" not in frame:
+            continue
+        for claim_id, tests in frame.groupby("id", sort=False):
+            first = tests.iloc[0]
+            if claim_id in tested or first["claim_verdict"] == "not run":
+                continue
+            # a level claim has no baseline arm (n_baseline 0)
+            arms = tests[[c for c in ("n_method", "n_baseline") if c in tests]].replace(0, float("nan")).min(axis=1)
+            seeds = int(first["claim_seeds"]) if not pd.isna(first.get("claim_seeds")) else int(arms.min())
+            tested[claim_id] = (folder.name, first, seeds)
+    claims = load_claims()
+    counts = pd.Series([tested[c.id][1]["claim_verdict"] if c.id in tested else "not run" for c in claims])
+    lines = ["## Every claim", "",
+             f"The {len(claims)} claims of the registry, each from the first run below that tested it (the main "
+             "run first): " + ", ".join(f"{int((counts == v).sum())} {v}" for v in VERDICTS if (counts == v).any())
+             + ". Estimate: the deciding test's (a single test's difference; for a claim over several tests, "
+             "the claim's first), with its 95% bootstrap CI and the bounds its tests are against.", "",
+             "| claim | verdict | estimate [95% CI] | bounds | seeds per arm | run |", "|---|---|---|---|---|---|"]
+    for c in claims:
+        if c.id not in tested:
+            lines.append(f"| `{c.id}` | not run | | | | |")
+            continue
+        run, first, seeds = tested[c.id]
+        estimate = (f"{_number(first['difference'])} [{_number(first['ci_low'])}, {_number(first['ci_high'])}]"
+                    if not pd.isna(first["difference"]) else "")
+        bounds = "" if pd.isna(first.get("bounds")) else str(first["bounds"])
+        lines.append(f"| `{c.id}` | {first['claim_verdict']} | {estimate} | {bounds} | {seeds} | `{run}` |")
+    return lines + [""]
 
 
 def rates_block(published: Path) -> str:
@@ -112,8 +168,7 @@ def _number(x) -> str:
 def _claims_table(claims: pd.DataFrame) -> list[str]:
     if "difference" not in claims:  # no claim's settings ran (a suite file of its own): no test rows
         return ["No claim of the paper covers this run's settings."]
-    counts = claims.drop_duplicates("id")["claim_verdict"].value_counts()
-    lines = ["Verdicts: " + ", ".join(f"{int(counts[v])} {v}" for v in VERDICTS if v in counts) + ".", "",
+    lines = ["Verdicts: " + verdict_counts(claims) + ".", "",
              "| claim | verdict | tests | difference [95% CI] (one test) | seeds per arm needed |", "|---|---|---|---|---|"]
     for claim_id, tests in claims.groupby("id", sort=False):
         first = tests.iloc[0]
@@ -147,6 +202,8 @@ def results_page(published: Path, root: Path) -> str:
     runs = published_runs(published)
     if not runs:
         lines += ["No run is published yet.", ""]
+    else:
+        lines += all_claims_table(published)
     for folder in runs:
         m = json.loads((folder / "manifest.json").read_text())
         rel = folder.relative_to(root).as_posix()

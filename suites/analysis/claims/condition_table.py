@@ -144,7 +144,8 @@ def defaults_of(tasks: dict, methods: dict, episodes: int) -> dict:
 
 WORDS = {"episode_limit": lambda v: f"{v}-step episodes", "budget": lambda v: f"{v} episodes",
              "demo_protocol": lambda v: f"{v} demonstrations", "demonstrator": lambda v: f"{v} demonstrator",
-             "demo_pairs": lambda v: f"{v} pairs", "demos": lambda v: "a set per seed" if v == "per_seed" else "one set for all seeds",
+             "demo_pairs": lambda v: f"{v} pairs",
+             "demos": lambda v: "a set per seed" if v == "per_seed" else "one set for all seeds",
              "thresholds": lambda v: "Table 2 thresholds" if v == "paper" else f"{v.upper()} thresholds",
              "switch_threshold": lambda v: f"Lambda {v:g}"}
 
@@ -166,29 +167,45 @@ SHORT = {"reproduced": "reproduced", "not reproduced": "NOT reproduced", "inconc
 
 
 def table(rows: list[dict], defaults: dict) -> pd.DataFrame:
-    """Long form: claim, condition, verdict, estimate, seeds, run; and ``changes``: the verdict
-    differs from the claim's verdict at the defaults (NaN where the defaults did not run)."""
+    """Long form: claim, condition, verdict, estimate, seeds, run, ``against`` and ``changes``.
+
+    A condition is held against the defaults at its own budget and episode limit where some run has
+    them (a sensitivity cell at 300 episodes against the sensitivity suite's 300-episode defaults,
+    so one factor's effect is not the budget's), else against the defaults; the defaults at another
+    budget or limit are held against the defaults. ``changes``: the verdict differs there (NaN where
+    that condition did not run the claim)."""
     frame = pd.DataFrame(rows)
     if frame.empty:
         return frame
-    frame["condition"] = [label(r, defaults) for r in frame.to_dict("records")]
+    records = frame.to_dict("records")
+    frame["condition"] = [label(r, defaults) for r in records]
     frame = frame.drop_duplicates(["claim", "condition"])  # the same condition in two runs: the first run's
-    at_default = frame[frame["condition"] == "defaults"].set_index("claim")["verdict"]
-    frame["changes"] = [(v != at_default[c]) if c in at_default.index else math.nan
-                        for c, v in zip(frame["claim"], frame["verdict"])]
-    return frame[["claim", "condition", "verdict", "estimate", "seeds", "run", "changes"]]
+    records = frame.to_dict("records")
+    present = set(frame["condition"])
+
+    def against(r: dict) -> str:
+        own = label(dict(defaults, budget=r["budget"], episode_limit=r["episode_limit"]), defaults)
+        return own if own in present and own != r["condition"] else "defaults"
+
+    frame["against"] = [against(r) for r in records]
+    verdict = frame.set_index(["claim", "condition"])["verdict"]
+    frame["changes"] = [(r["verdict"] != verdict[(r["claim"], r["against"])])
+                        if (r["claim"], r["against"]) in verdict.index and r["condition"] != "defaults" else math.nan
+                        for r in frame.to_dict("records")]
+    return frame[["claim", "condition", "verdict", "estimate", "seeds", "run", "against", "changes"]]
 
 
 def markdown(frame: pd.DataFrame) -> str:
     """One row per condition, one column per claim: the verdict and its estimate; a change from the
-    defaults' verdict is in bold."""
+    verdict of the condition it is held against (:func:`table`) is in bold."""
     if frame.empty:
         return "No run has a normal-reward CartPole setting with a claim's arms.\n"
     claims = list(dict.fromkeys(frame["claim"]))
     conditions = list(dict.fromkeys(["defaults", *frame["condition"]]))
     conditions = [c for c in conditions if c in set(frame["condition"])]
     cells = {(r["claim"], r["condition"]): r for r in frame.to_dict("records")}
-    lines = ["| condition | " + " | ".join(f"`{c.removeprefix('fig7-cartpole-')}`" for c in claims) + " |", "|---|" + "---|" * len(claims)]
+    lines = ["| condition | held against | " + " | ".join(f"`{c.removeprefix('fig7-cartpole-')}`" for c in claims)
+             + " |", "|---|---|" + "---|" * len(claims)]
     for cond in conditions:
         row = []
         for c in claims:
@@ -200,8 +217,10 @@ def markdown(frame: pd.DataFrame) -> str:
             if r["estimate"] == r["estimate"]:
                 text += f" ({r['estimate']:+.1f}, n={r['seeds']})"
             row.append(f"**{text}**" if r["changes"] in (True,) else text)  # NaN: no defaults to differ from
-        lines.append(f"| {cond} | " + " | ".join(row) + " |")
+        ref = frame.loc[frame["condition"] == cond, "against"].iloc[0]
+        lines.append(f"| {cond} | {'' if cond == 'defaults' else ref} | " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["verdicts", "defaults_of", "describe", "table", "markdown", "label", "arms", "arm_conditions", "figure7_claims", "is_plain"]
+__all__ = ["verdicts", "defaults_of", "describe", "table", "markdown", "label", "arms", "arm_conditions",
+           "figure7_claims", "is_plain"]

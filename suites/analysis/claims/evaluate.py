@@ -9,9 +9,10 @@ several claims of a family counts once.
 only the seeds below ``n_k`` count, each family faces the alpha spent at that look, and whatever a
 look decides stays decided: only the tests a look decided are frozen, so a test an open claim shares
 with a decided one is computed afresh at every later look. A test whose seeds all sit at the cap
-is "tied at the cap" only at the last look; before it, it stays open and asks for seeds (a tie never
-rejects, so waiting spends no error rate, and a tie from 5 seeds cost the near-cap claim its power). The runner and the report
-call the same function on the same records, so they agree on every verdict.
+is "tied at the cap" only at the last look; before it, it stays open and asks for seeds (a tie
+never rejects, so waiting spends no error rate, and a tie frozen at 5 seeds cost the near-cap
+claim its power). The runner and the report call the same function on the same records, so they
+agree on every verdict.
 """
 
 from __future__ import annotations
@@ -84,20 +85,21 @@ def _seeds_needed(r: ElementResult, level: float) -> tuple[float, str]:
     return float(max(n, floor)), verdict
 
 
-def _why_open(c: Claim, own: list[ElementResult], res: ClaimResult, floor: int | None, seeds_run: int) -> None:
+def _why_open(own: list[ElementResult], res: ClaimResult, floor: int | None, seeds_run: int) -> None:
     """Why an undecided claim is undecided (``ClaimResult.seeds_reason``), and its seeds needed
     never at or below the seeds already run."""
     open_tests = [t for t in own if t.verdict == "inconclusive"]
     if floor is None or seeds_run < floor:
         res.seeds_reason, res.seeds_floor = "family", floor
-    elif any(t.sd_unit == 0 or (math.isnan(t.estimate) and not t.tied and not t.note.endswith("so far"))
-             for t in open_tests):
+    elif any(t.tied for t in open_tests):  # an adaptive look before the last: the next round may part them
+        res.seeds_reason = "cap so far"
+    elif any(t.sd_unit == 0 or math.isnan(t.estimate) for t in open_tests):
         res.seeds_reason = "no spread"
     elif res.seeds_verdict == "inconclusive":
         res.seeds_reason = "directions"
     elif not math.isnan(res.seeds_needed) and res.seeds_needed <= seeds_run:
         res.seeds_reason = "within"  # seeds that would do at a margin's distance did not: it is nearer
-    if res.seeds_reason in ("no spread", "within", "directions"):
+    if res.seeds_reason in ("cap so far", "no spread", "within", "directions"):
         res.seeds_needed = math.nan
 
 
@@ -160,7 +162,7 @@ def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: 
             res.seeds_verdict = claim_verdict(pointed, c.required)
             needed = [t.seeds_needed for t in open_tests]
             res.seeds_needed = max(needed) if needed and not any(math.isnan(x) for x in needed) else math.nan
-            _why_open(c, own, res, floor, seeds_per_arm(arms, c))
+            _why_open(own, res, floor, seeds_per_arm(arms, c))
         elif verdict == "not run":
             res.detail = "; ".join(f"{t.element.label}: {t.missing}" for t in own if t.missing)
         out.append(res)

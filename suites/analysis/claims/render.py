@@ -72,6 +72,8 @@ def seeds_words(r: ClaimResult) -> str:
         if r.seeds_verdict and r.seeds_verdict != "inconclusive" and not math.isnan(r.seeds_needed):
             words += f"; ~{int(r.seeds_needed)} seeds per arm for {r.seeds_verdict}"
         return words
+    if r.seeds_reason == "cap so far":
+        return "every seed at the task's largest return so far: the next round may part the arms"
     if r.seeds_reason == "no spread":
         return "no seed count planned (no spread: an arm's seeds all alike)"
     if r.seeds_reason == "within":

@@ -59,7 +59,8 @@ class ClaimResult:
     seeds_verdict: str = ""
     # why an undecided claim is undecided: "family" (its family cannot decide below `seeds_floor`
     # seeds per arm), "within" (it could, and its estimate lies within a margin of the boundary),
-    # "no spread" (nothing to plan at), "directions" (its tests point different ways); "" otherwise
+    # "cap so far" (an adaptive look before the last, every seed at the cap), "no spread" (nothing to
+    # plan at), "directions" (its tests point different ways); "" otherwise
     seeds_reason: str = ""
     seeds_floor: int | None = None
     look: int | None = None           # the round at which the verdict was reached (adaptive runs)
