@@ -70,6 +70,9 @@ def test_bad_suite_definitions_name_file_field_and_allowed_values(tmp_path, old,
 def test_invalid_toml_and_unknown_suite(tmp_path):
     path = write(tmp_path, "seeds = = 3")
     assert "not valid TOML" in error_of(load_suite, "s", path)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe bad")
+    assert "not UTF-8 text (byte 0" in error_of(load_suite, "s", binary)
     msg = error_of(load_suite, "nosuchsuite")
     assert "unknown suite 'nosuchsuite'" in msg and "normal" in msg
 

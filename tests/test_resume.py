@@ -73,6 +73,8 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(uninterrupted, tmp_path
     resume = manifest["resumes"][-1]
     assert sorted(resume["kept"]) == sorted(Path(k).stem for k in kept)
     assert resume["rerun"] and not set(resume["rerun"]) & set(resume["kept"])
+    assert resume["machine"]["cpu"] == manifest["machine"]["cpu"] and resume["machine"]["cpus"] >= 1
+    assert "commit" in resume["git"]  # the part after a resume names its machine and code
     assert manifest["status"] == "finished"
     for name, mtime in kept.items():  # finished trials were not run again
         assert (broken_dir / "trials" / name).stat().st_mtime_ns == mtime

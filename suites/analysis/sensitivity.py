@@ -21,6 +21,8 @@ from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from suites.analysis import stats  # noqa: E402
 from suites.analysis.claims import evaluate_claims  # noqa: E402
+from suites.analysis.claims import condition_table  # noqa: E402
+from suites.analysis.claims.conditions import demo_protocol_of  # noqa: E402
 from suites.analysis.figures import mean_ci, method_style, save_figure  # noqa: E402
 
 FACTORS = ("demonstrator", "demo_protocol", "demo_pairs", "demos", "thresholds", "switch_threshold")
@@ -35,13 +37,9 @@ def has_factors(settings: list[dict]) -> bool:
 
 
 def depends_on(method) -> tuple[str, ...]:
-    """The factors a method's results can depend on."""
-    out = DEMO_FACTORS if method.needs_demos else ()
-    if method.needs_knowledge:
-        out += ("thresholds",)
-    if method.guide == "switch":
-        out += ("switch_threshold",)
-    return out
+    """The factors a method's results can depend on (a condition's fields less the budget and the
+    episode limit, which a sensitivity suite keeps fixed)."""
+    return tuple(f for f in condition_table.depends_on(method) if f in FACTORS)
 
 
 def resolve(setting: dict, method, task) -> dict:
@@ -50,9 +48,7 @@ def resolve(setting: dict, method, task) -> dict:
     eps = setting.get("expert_epsilon") or 0.0
     values = {
         "demonstrator": expert + (f" eps{eps:g}" if eps else ""),
-        # absent: a run from before protocols (the greedy expert); None: the task's default
-        "demo_protocol": setting.get("demo_protocol") or (task.demo_protocol if "demo_protocol" in setting
-                                                          else "greedy"),
+        "demo_protocol": demo_protocol_of(setting, task),
         "demo_pairs": int(setting.get("demo_pairs") or task.demo_pairs),
         "demos": setting.get("demos") or "shared",
         "thresholds": setting.get("knowledge_thresholds") or method.thresholds,

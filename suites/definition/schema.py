@@ -65,7 +65,9 @@ def read_file(path: Path, error: type = DefinitionError) -> dict:
     if not path.exists():
         raise error(f"{path}: file not found")
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))  # TOML is UTF-8, whatever the locale
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); TOML files are UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(" ".join(f"{path}: not valid TOML ({exc})".split())) from None
 

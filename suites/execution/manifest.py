@@ -80,8 +80,13 @@ class Manifest:
         self.save()
 
     def resumed(self, kept: set[str], rerun: list[str]) -> None:
+        """One resume: when, what it kept and reran, and the machine and commit this part ran on (a
+        long run may go on elsewhere: its records are that machine's from here on)."""
+        info = provenance.environment_info()
+        machine = {k: info["machine"].get(k) for k in ("cpu_model", "cpu", "cpus")}
         self.data.setdefault("resumes", []).append(
-            {"at": _now(), "kept": sorted(kept & set(self.data["trials"])), "rerun": rerun})
+            {"at": _now(), "kept": sorted(kept & set(self.data["trials"])), "rerun": rerun, "machine": machine,
+             "git": info["git"]})
         self.save()
 
     def retried(self, entry: dict) -> None:

@@ -19,6 +19,7 @@ import math
 
 import pandas as pd
 
+from suites.analysis.claims.conditions import demo_protocol_of
 from suites.analysis.claims.evaluate import evaluate_claims
 from suites.analysis.claims.variants import with_variants
 
@@ -44,6 +45,7 @@ def is_plain(setting: dict, task) -> bool:
 
 
 def depends_on(method) -> tuple[str, ...]:
+    """The fields of a condition a method's results can depend on."""
     out = ("episode_limit", "budget")
     if method.needs_demos:
         out += DEMO_FIELDS
@@ -62,10 +64,8 @@ def arm_conditions(setting: dict, method, task) -> dict:
     if setting.get("knowledge_thresholds") and method.needs_knowledge:
         run_as = dataclasses.replace(run_as, thresholds=setting["knowledge_thresholds"])
     eps = float(setting.get("expert_epsilon") or 0.0)
-    # absent: a run from before protocols (the greedy expert); None: the task's default
-    protocol = setting.get("demo_protocol") or (task.demo_protocol if "demo_protocol" in setting else "greedy")
     values = {"episode_limit": int(task.max_episode_steps), "budget": int(setting["episodes"]),
-              "demo_protocol": protocol,
+              "demo_protocol": demo_protocol_of(setting, task),
               "demonstrator": (setting.get("expert") or task.expert) + (f" eps{eps:g}" if eps else ""),
               "demo_pairs": int(setting.get("demo_pairs") or task.demo_pairs),
               "demos": setting.get("demos") or "shared", "thresholds": run_as.thresholds,

@@ -9,10 +9,15 @@ carries them per test (``conditions``); the report lists them per setting.
 from __future__ import annotations
 
 
+def demo_protocol_of(setting: dict, task) -> str:
+    """The demonstration protocol a setting of a run's manifest ran with."""
+    # absent: a run from before protocols (the greedy expert); None: the task's default (later runs resolve it)
+    return setting.get("demo_protocol") or (task.demo_protocol if "demo_protocol" in setting else "greedy")
+
+
 def setting_conditions(setting: dict, task) -> dict[str, str]:
     """The silent choices of one setting of a run's manifest (``task``: its registry Task)."""
-    # absent: a run from before protocols (the greedy expert); None: the task's default (later runs resolve it)
-    protocol = setting.get("demo_protocol") or (task.demo_protocol if "demo_protocol" in setting else "greedy")
+    protocol = demo_protocol_of(setting, task)
     demos = f"{protocol}, {setting.get('expert') or task.expert} expert, {setting.get('demo_pairs') or task.demo_pairs} pairs"
     if setting.get("expert_epsilon"):
         demos += f", epsilon {setting['expert_epsilon']:g}"
