@@ -149,6 +149,8 @@ def add_publishing_commands(sub) -> None:
                          "results/published/<suite>-<seeds>)")
     publish.add_argument("--force", action="store_true", help="replace a run published there before")
     publish.add_argument("--no-pages", action="store_true", help="leave docs/ and the README alone")
+    publish.add_argument("--partial", action="store_true", help="a run still going or stopped: its finished seeds, "
+                         "to <suite>-<seeds>-partial; `run SUITE --resume` of that folder goes on from them")
     docs = sub.add_parser("docs", help="regenerate the generated pages (docs/cli.md, docs/results.md, the claim "
                           "catalogue in docs/claims.md, the README's results block)")
     docs.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated page is out of date")
@@ -164,7 +166,7 @@ def cmd_publish(args) -> int:
     from suites.publish import publish
 
     _run_folders([args.run_dir])
-    publish(args.run_dir, to=args.to, force=args.force, pages=not args.no_pages,
+    publish(args.run_dir, to=args.to, force=args.force, pages=not args.no_pages, partial=args.partial,
             log=lambda line: print(line, flush=True))
     return 0
 
@@ -352,9 +354,15 @@ def _run_suite(args, suite) -> int:
     seeds, episodes, smoke = args.seeds, args.episodes, args.smoke
     adaptive = None
     if args.resume is not None:
+        from suites.store.runs import is_published, read_manifest, unpack
+
+        if is_published(args.resume):  # a published (or --partial) run: go on in a new run folder
+            target = new_run_dir(suite.name, args.out)
+            count = unpack(args.resume, target)
+            print(f"unpacked {count} finished trials of {args.resume} into {target}", flush=True)
+            args.resume, args.out = target, None
         if args.out is not None:
             raise RunError("--resume and --out both name the run folder: give one")
-        from suites.store.runs import read_manifest
 
         manifest = read_manifest(args.resume)
         before = manifest.get("plan") or {}

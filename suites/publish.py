@@ -12,6 +12,9 @@ It copies into ``results/published/<suite>-<seeds>/`` (``-ep<N>`` after it for a
   ``python -m suites report`` on a copy and get ``claims.csv`` and ``headline.md`` back byte for byte
   (``tests/test_published.py``).
 Then the generated pages (``suites.pages``: docs/results.md, the README's results block) are written again.
+``--partial`` publishes the finished seeds of a run still going or stopped (a long run carried into
+the repository before its machine goes away); ``run SUITE --resume`` of that folder unpacks it into
+a new run folder and goes on (:func:`suites.store.runs.unpack`).
 Like ``check``, it uses two rooms: the execution's block timings and the analysis's report.
 """
 
@@ -20,8 +23,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from suites.store.runs import (RunDirError, WALL_TIME_COLUMNS, atomic_write_bytes, check_writable, read_manifest,
-                               read_records, write_manifest)
+from suites.store.runs import (RunDirError, WALL_TIME_COLUMNS, atomic_write_bytes, check_writable, gather,
+                               read_manifest, read_records, write_manifest)
 
 ROOT = Path(__file__).resolve().parent.parent  # the checkout
 PUBLISHED = ROOT / "results" / "published"
@@ -55,36 +58,48 @@ def _scrub(value, run_dir: Path):
     return path.name
 
 
-def check_publishable(run_dir: Path, manifest: dict) -> None:
+def check_publishable(run_dir: Path, manifest: dict, partial: bool = False) -> None:
     status = manifest.get("status")
+    if partial:
+        if not any((run_dir / "trials").glob("*.parquet")):
+            raise RunDirError(f"{run_dir}: no finished trial yet; nothing to publish")
+        return
     if status != "finished":
         raise RunDirError(f"{run_dir}: the run's status is {status!r}; only a finished run without failed trials "
-                          "is published (--resume it first)")
+                          "is published (--resume it first, or --partial for its finished seeds)")
     if not (run_dir / "records.parquet").exists():
         raise RunDirError(f"{run_dir}: no records.parquet (not a finished run folder)")
 
 
-def publish(run_dir: Path, to: Path | None = None, force: bool = False, pages: bool = True, log=print) -> Path:
+def publish(run_dir: Path, to: Path | None = None, force: bool = False, pages: bool = True, partial: bool = False,
+            log=print) -> Path:
+    """``partial``: a run still going (or stopped), its finished seeds only, to
+    ``<suite>-<seeds>-partial``; ``run --resume`` of the published folder goes on from them."""
     from suites.analysis.report import make_report
     from suites.execution.rates import block_timings
 
     run_dir = Path(run_dir).resolve()
     manifest = read_manifest(run_dir, require=("suite", "status"))
-    check_publishable(run_dir, manifest)
-    dest = Path(to) if to is not None else PUBLISHED / published_name(manifest)
+    check_publishable(run_dir, manifest, partial)
+    dest = Path(to) if to is not None else PUBLISHED / (published_name(manifest) + ("-partial" if partial else ""))
     if dest.exists() and any(dest.iterdir()):
         if not force:
             raise RunDirError(f"{dest}: already holds a published run (--force replaces it)")
         shutil.rmtree(dest)
     check_writable(dest, "published folder")
-    records = read_records(run_dir)
+    records = gather(run_dir) if partial else read_records(run_dir)  # a partial run's folder is left alone
+    timings = block_timings(run_dir, records)
     records = records.drop(columns=[c for c in WALL_TIME_COLUMNS if c in records])
     atomic_write_bytes(dest / "records.parquet", records.to_parquet(index=False, compression=COMPRESSION))
-    timings = block_timings(run_dir)
     atomic_write_bytes(dest / "timings.csv", timings.to_csv(index=False, float_format="%.6g").encode())
     shown = _scrub(manifest, run_dir)
     shown["published"] = {"from": run_dir.name, "records_without": WALL_TIME_COLUMNS,
                           "compression": COMPRESSION}
+    if partial:
+        done = records[["setting", "method", "seed"]].drop_duplicates()
+        shown["partial"] = {"status": manifest.get("status"), "finished_trials": len(done),
+                            "trials": len(manifest.get("trials") or {})}
+        shown["status"] = "partial"
     write_manifest(dest, shown)
     for path in sorted((run_dir / "artifacts").glob("knowledge-*.json")):
         atomic_write_bytes(dest / "artifacts" / path.name, path.read_bytes())

@@ -46,7 +46,7 @@ def test_a_24_test_family_cannot_decide_below_its_floor_and_can_at_it():
     at5 = evaluate_claims(_table({k: v[:5] for k, v in values.items()}), claims, n_boot=0)
     assert {r.verdict for r in at5} == {"inconclusive"}
     assert all(r.seeds_reason == "family" and r.seeds_floor == 6 for r in at5)
-    assert "this family cannot decide below 6 seeds per arm" in seeds_words(at5[0])
+    assert "this family cannot decide it below 6 seeds per arm" in seeds_words(at5[0])
     assert {r.verdict for r in evaluate_claims(_table(values), claims, n_boot=0)} == {"reproduced"}
 
 

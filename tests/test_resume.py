@@ -156,3 +156,40 @@ def test_a_killed_trial_worker_is_retried_with_one_line(uninterrupted, tmp_path)
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert [(r["retry"], r["cause"]) for r in manifest["retries"]] == [(1, died[0].split(": ", 1)[1][:-11])]
     pd.testing.assert_frame_equal(records(run_dir), records(uninterrupted))
+
+
+@pytest.mark.slow
+def test_a_partly_published_run_goes_on_from_its_published_seeds_elsewhere(uninterrupted, tmp_path):
+    """`publish --partial` of a stopped run carries its finished seeds into the repository; a fresh
+    folder on another machine (`run --resume PUBLISHED --out NEW`) runs only the rest and ends with
+    the uninterrupted run's records."""
+    import shutil
+
+    stopped = tmp_path / "stopped"
+    shutil.copytree(uninterrupted, stopped)
+    gone = sorted((stopped / "trials").glob("*.parquet"))[:3]
+    for path in gone:
+        path.unlink()
+    (stopped / "records.parquet").unlink()
+    manifest = json.loads((stopped / "manifest.json").read_text())
+    manifest["status"] = "interrupted"
+    (stopped / "manifest.json").write_text(json.dumps(manifest))
+
+    published = tmp_path / "published"
+    pub = start("publish", str(stopped), "--partial", "--to", str(published), "--no-pages")
+    out = output_of(pub, timeout=600)
+    assert pub.returncode == 0, out
+    shown = json.loads((published / "manifest.json").read_text())
+    assert shown["status"] == "partial" and shown["partial"]["finished_trials"] == TRIALS - len(gone)
+    assert not (published / "trials").exists() and (published / "report" / "claims.csv").exists()
+    assert not (stopped / "records.parquet").exists()  # the run's own folder is left as it was
+
+    again = tmp_path / "again"
+    resumed = start(*ARGS[:2], "--resume", str(published), "--out", str(again), "--num-cpus", "2", "--no-report")
+    out = output_of(resumed, timeout=600)
+    assert resumed.returncode == 0, out
+    assert f"unpacked {TRIALS - len(gone)} finished trials" in out and f"{TRIALS - len(gone)} finished trials kept" in out
+    manifest = json.loads((again / "manifest.json").read_text())
+    assert sorted(manifest["resumes"][-1]["rerun"]) == sorted(p.stem for p in gone)
+    assert manifest["status"] == "finished" and manifest["unpacked_from"] == "published"
+    pd.testing.assert_frame_equal(records(again), records(uninterrupted))

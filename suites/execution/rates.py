@@ -64,7 +64,7 @@ def _base(name: str) -> str:
 
 # ---------------------------------------------------------------- a finished run's blocks
 
-def block_timings(run_dir: Path) -> pd.DataFrame:
+def block_timings(run_dir: Path, records: pd.DataFrame | None = None) -> pd.DataFrame:
     """One row per block of a finished run: what it ran (block, setting, task, method, learner, kind,
     seeds = S, episodes per seed) and what that took: ``env_steps`` of training (a fixed policy: of its
     evaluation episodes), ``seconds`` (from the block's start in its worker to its last row), of which
@@ -83,7 +83,7 @@ def block_timings(run_dir: Path) -> pd.DataFrame:
 
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
-    records = read_records(run_dir)
+    records = read_records(run_dir) if records is None else records  # given: a run still going (publish --partial)
     machine = manifest.get("machine") or {}
     run_cpu = identity_key(run_identity(manifest))
     by_block: dict[str, list[dict]] = {}

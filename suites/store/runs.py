@@ -166,19 +166,22 @@ def finished_trials(run_dir: Path) -> set[str]:
     return {p.stem for p in (run_dir / "trials").glob("*.parquet")}
 
 
-def combine(run_dir: Path) -> pd.DataFrame:
-    """Gather the trial files into records.parquet and records.csv (sorted, so the order is stable)."""
+def gather(run_dir: Path) -> pd.DataFrame:
+    """The finished trials' records, sorted (so the order is stable); writes nothing."""
     import pandas as pd  # here, not at the top: the command line's start-up stays without pandas
 
     files = sorted((run_dir / "trials").glob("*.parquet"))
     if not files:
-        frame = pd.DataFrame(columns=COLUMNS)
-    else:
-        manifest = _manifest_if_any(run_dir)
-        frame = pd.concat([with_setting_columns(with_after_episode(pd.read_parquet(f)), manifest) for f in files],
-                          ignore_index=True)[COLUMNS]
-        frame = frame.sort_values(SORT_KEYS, kind="stable")
-        frame = frame.reset_index(drop=True)
+        return pd.DataFrame(columns=COLUMNS)
+    manifest = _manifest_if_any(run_dir)
+    frame = pd.concat([with_setting_columns(with_after_episode(pd.read_parquet(f)), manifest) for f in files],
+                      ignore_index=True)[COLUMNS]
+    return frame.sort_values(SORT_KEYS, kind="stable").reset_index(drop=True)
+
+
+def combine(run_dir: Path) -> pd.DataFrame:
+    """Gather the trial files into records.parquet and records.csv."""
+    frame = gather(run_dir)
     atomic_write_bytes(run_dir / "records.parquet", frame.to_parquet(index=False))
     atomic_write_bytes(run_dir / "records.csv", frame.to_csv(index=False).encode())
     return frame
@@ -244,6 +247,41 @@ def read_records(run_dir: Path) -> pd.DataFrame:
         if column not in frame:
             frame[column] = float("nan")
     return with_setting_columns(with_after_episode(frame), _manifest_if_any(run_dir))
+
+
+def is_published(folder: Path) -> bool:
+    """A folder ``suites publish`` wrote (records and a manifest, no trial files)."""
+    manifest = _manifest_if_any(folder)
+    return bool(manifest and manifest.get("published")) and not (Path(folder) / "trials").is_dir()
+
+
+def unpack(published: Path, run_dir: Path) -> int:
+    """A published run (whole or ``--partial``) as a run folder ``--resume`` continues: one trial
+    file per seed from its records (their ``wall_time`` is gone: NaN), its knowledge modules, its
+    manifest (status interrupted). Returns the trials unpacked."""
+    import pandas as pd
+
+    manifest = _manifest_if_any(published)
+    if not is_published(published) or manifest is None:
+        raise RunDirError(f"{published}: not a published run folder")
+    if run_dir.exists() and any(run_dir.iterdir()):
+        raise RunDirError(f"{run_dir}: not empty; a published run is unpacked into a new folder")
+    records = pd.read_parquet(published / "records.parquet")
+    for column in WALL_TIME_COLUMNS:
+        records[column] = float("nan")
+    (run_dir / "trials").mkdir(parents=True)
+    count = 0
+    for (setting, method, seed), rows in records.groupby(["setting", "method", "seed"], sort=True):
+        atomic_write_bytes(run_dir / "trials" / f"{trial_id(setting, method, int(seed))}.parquet",
+                           rows[COLUMNS].to_parquet(index=False))
+        count += 1
+    (run_dir / "artifacts").mkdir()
+    for path in sorted((published / "artifacts").glob("*")):
+        atomic_write_bytes(run_dir / "artifacts" / path.name, path.read_bytes())
+    kept = {k: v for k, v in manifest.items() if k not in ("published", "partial")}
+    kept.update(status="interrupted", unpacked_from=Path(published).name)
+    write_manifest(run_dir, kept)
+    return count
 
 
 def _manifest_if_any(run_dir: Path) -> dict | None:

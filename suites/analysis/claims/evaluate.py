@@ -25,8 +25,8 @@ import numpy as np
 import pandas as pd
 
 from suites.analysis import stats
-from suites.analysis.claims.decisive import decisive_seeds, family_floor
-from suites.analysis.claims.evaluators import Arms, below, evaluate_element, split, margin_of
+from suites.analysis.claims.decisive import decisive_seeds
+from suites.analysis.claims.evaluators import MIN_SEEDS, Arms, below, evaluate_element, split, margin_of
 from suites.analysis.claims.hypotheses import pointed_verdict, seeds_for_power
 from suites.analysis.claims.results import DECIDED, ClaimResult, ElementResult
 from suites.analysis.claims.spending import fractions
@@ -130,7 +130,6 @@ def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: 
             return 0.0 if r.verdict == wanted and r.element.key in state.tests else 1.0
         return r.p_for if side == "for" else r.p_against
 
-    floor = family_floor([tests[k].element for k in keys], level)  # below it no test here can reject
     _, adj_for = stats.holm([p_of(tests[k], "for") for k in keys])
     _, adj_against = stats.holm([p_of(tests[k], "against") for k in keys])
     m = len(keys)  # a fixed-seed rerun would test every test of the family
@@ -162,7 +161,9 @@ def _family(arms: Arms, claims: list[Claim], level: float, alpha: float, state: 
             res.seeds_verdict = claim_verdict(pointed, c.required)
             needed = [t.seeds_needed for t in open_tests]
             res.seeds_needed = max(needed) if needed and not any(math.isnan(x) for x in needed) else math.nan
-            _why_open(own, res, floor, seeds_per_arm(arms, c))
+            # below its open tests' floor (Holm's first step, level / m) none of them can reject
+            sizes = [decisive_seeds(t.element, level / m) for t in open_tests]
+            _why_open(own, res, None if None in sizes else max(sizes, default=MIN_SEEDS), seeds_per_arm(arms, c))
         elif verdict == "not run":
             res.detail = "; ".join(f"{t.element.label}: {t.missing}" for t in own if t.missing)
         out.append(res)

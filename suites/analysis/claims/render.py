@@ -67,8 +67,8 @@ def seeds_words(r: ClaimResult) -> str:
     if r.verdict != "inconclusive":
         return ""
     if r.seeds_reason == "family":
-        words = (f"this family cannot decide below {r.seeds_floor} seeds per arm" if r.seeds_floor is not None
-                 else f"this family cannot decide below {SEEDS_CAP} seeds per arm")
+        words = (f"this family cannot decide it below {r.seeds_floor} seeds per arm" if r.seeds_floor is not None
+                 else f"this family cannot decide it below {SEEDS_CAP} seeds per arm")
         if r.seeds_verdict and r.seeds_verdict != "inconclusive" and not math.isnan(r.seeds_needed):
             words += f"; ~{int(r.seeds_needed)} seeds per arm for {r.seeds_verdict}"
         return words

@@ -57,8 +57,8 @@ class ClaimResult:
     detail: str = ""
     seeds_needed: float = math.nan
     seeds_verdict: str = ""
-    # why an undecided claim is undecided: "family" (its family cannot decide below `seeds_floor`
-    # seeds per arm), "within" (it could, and its estimate lies within a margin of the boundary),
+    # why an undecided claim is undecided: "family" (in its family its tests cannot decide below
+    # `seeds_floor` seeds per arm), "within" (it could, and its estimate lies within a margin of the boundary),
     # "cap so far" (an adaptive look before the last, every seed at the cap), "no spread" (nothing to
     # plan at), "directions" (its tests point different ways); "" otherwise
     seeds_reason: str = ""
