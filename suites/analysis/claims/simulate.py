@@ -394,7 +394,8 @@ def validate(reps: int, tables: dict[str, pd.DataFrame], rules: tuple[str, ...] 
              quick: bool = False, workers: int = 1, synthetic: bool = True, log=print) -> tuple[str, list[tuple]]:
     """Every simulation of :func:`jobs`, on ``workers`` processes; returns (markdown, raw results)."""
     todo = jobs(reps, rules, tables, quick, synthetic)
-    log(f"validate-stats: {len(todo)} simulations of {reps} replications, looks at {PLANNED} seeds, "
+    log(f"validate-stats: {len(todo)} simulations of {reps} replications, looks every {PLANNED[1] - PLANNED[0]} "
+        f"seeds up to {PLANNED[-1]} (the first where each family can decide, as the runner plans them), "
         f"{workers} process(es)")
     done = []
     if workers > 1:
