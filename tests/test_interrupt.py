@@ -18,8 +18,8 @@ def test_an_interrupted_adaptive_round_is_one_line_and_exit_130(tmp_path, monkey
     monkeypatch.setattr(adaptive, "execute", interrupted)
     run_dir = tmp_path / "run"
     assert cli.main(["run", "normal", "--seeds", "auto", "--out", str(run_dir), "--no-report"]) == 130
-    assert rounds == [5]  # the first round, and nothing after it
+    assert rounds == [7]  # the first round (the first look where Figure 7 can decide), and nothing after it
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
-    assert err[-1] == (f"interrupted: 3 of 120 trials finished; resume with python -m suites run normal "
+    assert err[-1] == (f"interrupted: 3 of 168 trials finished; resume with python -m suites run normal "
                        f"--resume {run_dir.resolve()}")
     assert not any("failed" in line for line in err)

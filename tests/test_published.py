@@ -27,8 +27,11 @@ def test_report_on_a_published_run_gives_back_its_claims_and_headline(records, t
         shutil.copy(folder / name, copy / name)
     shutil.copytree(folder / "artifacts", copy / "artifacts")
     make_report(copy, log=lambda *_: None)
-    for name in ("claims.csv", "headline.md"):
-        assert (copy / "report" / name).read_bytes() == (folder / "report" / name).read_bytes(), name
+    for name in ("claims.csv", "headline.md"):  # a run of no headline setting has no headline.md
+        assert (copy / "report" / name).exists() == (folder / "report" / name).exists(), name
+        if (folder / "report" / name).exists():
+            assert (copy / "report" / name).read_bytes() == (folder / "report" / name).read_bytes(), name
+    assert (folder / "report" / "claims.csv").exists()
 
 
 @pytest.mark.parametrize("records", RUNS, ids=lambda p: p.parent.name)
@@ -79,7 +82,10 @@ def test_the_readme_block_is_the_main_published_runs_headline():
     main = [p for p in published_runs(PUBLISHED) if (p / "report" / "headline.md").exists()]
     readme = (ROOT / "README.md").read_text()
     block = readme.split("<!-- generated: results -->\n", 1)[1].split("<!-- end generated: results -->", 1)[0]
-    assert main and block == (main[0] / "report" / "headline.md").read_text()
+    headline = (main[0] / "report" / "headline.md").read_text()
+    assert main and block.startswith(headline)
+    rest = block[len(headline):]  # and the main result's verdict counts, from its claims.csv
+    assert f"The main result, `results/published/{main[0].name}`" in rest and "among the registry's claims" in rest
 
 
 @pytest.mark.parametrize("records", RUNS, ids=lambda p: p.parent.name)

@@ -91,7 +91,7 @@ def test_the_shipped_sensitivity_suite_plans_its_cells():
     out = subprocess.run([sys.executable, "-m", "suites", "run", "sensitivity", "--dry-run"], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.startswith("suite sensitivity: 430 trials")
+    assert out.stdout.startswith("suite sensitivity: 490 trials")
     suite = load_suite("sensitivity")
     switch = [s for s in suite.settings if "rlbnk_switch" in s.methods]
     assert len({(s.expert, s.expert_epsilon, s.demo_pairs) for s in switch if s.switch_threshold is None
