@@ -96,3 +96,12 @@ def test_a_one_test_spread_claim_with_an_arm_at_zero_sd_says_no_spread_not_direc
     r = evaluate_claims(_table(values), [spread], n_boot=0)[0]
     assert r.verdict == "inconclusive" and r.seeds_reason == "no spread"
     assert "different ways" not in seeds_words(r)
+
+
+def test_near_the_cap_an_undecided_claim_names_the_cap_bound():
+    # the baseline at 500 on all 20 seeds cannot rule out a 5% rate of seeds far below (0.95^20 = 0.36)
+    values = {("s", "m"): np.r_[np.full(18, 500.0), 440.0, 470.0], ("s", "b"): np.full(20, 500.0)}
+    frame = _table(values).assign(return_cap=500.0)
+    r = evaluate_claims(frame, [_c("cap", margin=25.0)], n_boot=0)[0]
+    assert r.verdict == "inconclusive" and r.seeds_reason == "cap floor"
+    assert "near the cap" in seeds_words(r) and "0.36" in seeds_words(r)

@@ -246,12 +246,20 @@ def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, m
     env = manifest.get("environment") or {}
     lines = [markdown_table(["setting", *(label(methods, m) for m in cols)], body)]
     wall = int(round(float(manifest.get("wall_time_s") or 0)))
-    lines += ["", f"Mean ± std over seeds {manifest.get('seeds')}; jump-start = first {JUMP_START_EPISODES} episodes, "
+    shown = table[table["setting"].isin([r[0] for r in rows]) & table["method"].isin(cols)]
+    counts = shown.groupby(["setting", "method"])["seed"].nunique() if "seed" in shown else pd.Series(dtype=int)
+    over = (f"seeds {manifest.get('seeds')}" if counts.empty or counts.min() == counts.max() else
+            f"each arm's seeds ({int(counts.min())} to {int(counts.max())}: an adaptive run adds seeds only to the "
+            "arms of undecided claims)")
+    partial = manifest.get("partial")
+    stopped = (f" Published with --partial: {partial['finished_trials']} of its {partial['trials']} planned trials "
+               f"finished (status {partial['status']})." if partial else "")
+    lines += ["", f"Mean ± std over {over}; jump-start = first {JUMP_START_EPISODES} episodes, "
               f"final = last {FINAL_EPISODES}. Run: `{run_command(manifest)}`, {wall // 60}:{wall % 60:02d} wall "
               f"on {run_cpus(manifest)} CPUs, manifest sha256 "
               f"`{manifest_hash[:16]}` (its commit and packages), lock sha256 "
               f"`{(env.get('lock_sha256') or '')[:16]}`, {len(env.get('differs') or {})} package(s) off the lock, "
-              f"on {identity_label(run_identity(manifest))}: its digits are that CPU's and kernels'."]
+              f"on {identity_label(run_identity(manifest))}: its digits are that CPU's and kernels'.{stopped}"]
     return "\n".join(lines) + "\n"
 
 

@@ -13,14 +13,17 @@ from suites.store.machines import identity_label, run_identity
 
 
 def published_runs(published: Path) -> list[Path]:
-    """Published run folders (a manifest and a report), the main one first: whole runs before
-    `--partial` ones, `all` before `normal` before the rest, more seeds first."""
+    """Published run folders (a manifest and a report), the main one first: `all` before `normal`
+    before the rest, an adaptive run (the main job's `--seeds auto`) before a fixed one, a whole run
+    before a `--partial` one, more seeds first."""
     found = [p for p in sorted(published.iterdir()) if (p / "manifest.json").exists() and (p / "report").is_dir()]
 
     def rank(p: Path):
         m = json.loads((p / "manifest.json").read_text())
         name = m["suite"]["name"]
-        return (m.get("status") == "partial", name != "all", name != "normal", -len(m.get("seeds") or []), p.name)
+        adaptive = bool((m.get("plan") or {}).get("adaptive"))
+        return (name != "all", name != "normal", not adaptive, m.get("status") == "partial",
+                -len(m.get("seeds") or []), p.name)
 
     return sorted(found, key=rank)
 

@@ -93,13 +93,15 @@ def _why_open(own: list[ElementResult], res: ClaimResult, floor: int | None, see
         res.seeds_reason, res.seeds_floor = "family", floor
     elif any(t.tied for t in open_tests):  # an adaptive look before the last: the next round may part them
         res.seeds_reason = "cap so far"
+    elif any(t.cap_floor > t.level for t in open_tests):  # returns in [0, cap]: no test could say more
+        res.seeds_reason = "cap floor"
     elif any(t.sd_unit == 0 or math.isnan(t.estimate) for t in open_tests):
         res.seeds_reason = "no spread"
     elif res.seeds_verdict == "inconclusive":
         res.seeds_reason = "directions"
     elif not math.isnan(res.seeds_needed) and res.seeds_needed <= seeds_run:
         res.seeds_reason = "within"  # seeds that would do at a margin's distance did not: it is nearer
-    if res.seeds_reason in ("cap so far", "no spread", "within", "directions"):
+    if res.seeds_reason in ("cap so far", "cap floor", "no spread", "within", "directions"):
         res.seeds_needed = math.nan
 
 

@@ -159,8 +159,10 @@ def compare(df: Arms, e: Element, n_boot: int, seed: int) -> ElementResult:
     r.ci = _ci({s: (a, b)}, _boot_diff, n_boot, seed)
     r.bounds = _bounds(e)
     r.sd_unit = math.sqrt(a.var(ddof=1) + b.var(ddof=1))
-    top = cap(df, s, e.method)
-    pv = _oriented(e, lambda c: perm.mean_difference(a, b, c, None if math.isnan(top) else top, seed=seed))
+    top = None if math.isnan(cap(df, s, e.method)) else cap(df, s, e.method)
+    pv = _oriented(e, lambda c: perm.mean_difference(a, b, c, top, seed=seed))
+    r.cap_floor = max((max(perm.cap_floor(a, b, sign * c, top)) for c in thresholds(e.hypothesis, e.margin)),
+                      default=0.0)
     tied = at_cap(df, e, [(s, e.method, a), (s, e.baseline, b)])
     return _decide(r, pv, e.margin, min(a.size, b.size), a.var() == 0 and b.var() == 0, tied)
 

@@ -45,6 +45,7 @@ class ElementResult:
     sd_unit: float = math.nan         # the statistic's standard error times sqrt(seeds per arm)
     effect_unit: float = math.nan     # the effect "seeds needed" plans for: one margin beyond the boundary
     tied: bool = False                # every value of every arm at the task's largest return
+    cap_floor: float = 0.0            # the larger of the cap floors under its p-values (resampling.cap_floor)
     look: int | None = None           # the look (0-based round) at which it was decided
     note: str = ""
 
@@ -59,7 +60,8 @@ class ClaimResult:
     seeds_verdict: str = ""
     # why an undecided claim is undecided: "family" (in its family its tests cannot decide below
     # `seeds_floor` seeds per arm), "within" (it could, and its estimate lies within a margin of the boundary),
-    # "cap so far" (an adaptive look before the last, every seed at the cap), "no spread" (nothing to
+    # "cap so far" (an adaptive look before the last, every seed at the cap), "cap floor" (the seeds
+    # at the cap cannot rule out rare bad seeds that would matter), "no spread" (nothing to
     # plan at), "directions" (its tests point different ways); "" otherwise
     seeds_reason: str = ""
     seeds_floor: int | None = None
