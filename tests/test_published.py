@@ -88,7 +88,10 @@ def test_the_readme_block_is_the_main_published_runs_headline():
     assert f"The main result, `results/published/{main[0].name}`" in rest and "among the registry's claims" in rest
 
 
-@pytest.mark.parametrize("records", RUNS, ids=lambda p: p.parent.name)
+WHOLE = [r for r in RUNS if json.loads((r.parent / "manifest.json").read_text()).get("status") != "partial"]
+
+
+@pytest.mark.parametrize("records", WHOLE, ids=lambda p: p.parent.name)  # a --partial run is not a finished one
 def test_calibrate_check_reads_a_published_runs_block_clocks(records):
     """Its records carry no wall_time: `calibrate --check` takes the clocks from its timings.csv."""
     import pandas as pd
