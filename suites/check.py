@@ -2,7 +2,7 @@
 
 The one command that uses both rooms: it runs (execution) every suite at its smoke budget
 (``all --smoke``: every setting, method and wrapper still runs), then the gate suite, and has
-:func:`suites.analysis.regression.judge` compare that run with the committed reference.
+:func:`suites.analysis.regression.judgement` compare that run with the committed reference.
 ``--update`` writes the reference from three runs of the gate instead (do it on purpose, after a
 change that is meant to change results, and commit the file). A speed failure alone reruns the gate,
 up to three runs in all (:mod:`suites.analysis.regression` says why).
@@ -55,4 +55,4 @@ def run_check(update: bool = False, num_cpus: int | None = None, smoke: bool = T
             slow = ", ".join(f"{c.setting}/{c.method} {c.bound:.2f}" for c in results if not c.passed)
             log(f"     speed below the floor in the best of {len(runs)} run(s) ({slow}); running the gate again "
                 f"({len(runs) + 1}/{SPEED_RUNS}): a slower code is slow in every run, a busy moment is not")
-        return judge(runs, log)
+        return judge(results, log)

@@ -17,7 +17,8 @@ per method:
      the learners and the workload at other ratios (a Zen 4 ran PPO's relative speed at 1.8x an
      Intel Xeon's, DQfD's at 2.4x), so there the floor is reported as not checked.
 
-``python -m suites check`` (:mod:`suites.check`) runs the suites, then :func:`judge` compares.
+``python -m suites check`` (:mod:`suites.check`) runs the suites, :func:`judgement` compares and
+:func:`judge` prints the verdict.
 """
 
 from __future__ import annotations
@@ -208,9 +209,8 @@ def only_speed_failed(results: list[Comparison] | str) -> bool:
     return bool(failed) and all(c.metric == "relative_speed" for c in failed)
 
 
-def judge(run_dirs: list[Path] | Path, log=print) -> int:
-    """Print the gate's checks on finished runs of it. Exit status: 0 the gate passes, 1 it fails."""
-    results = judgement([run_dirs] if isinstance(run_dirs, Path) else list(run_dirs))
+def judge(results: list[Comparison] | str, log=print) -> int:
+    """Print the gate's checks (:func:`judgement`). Exit status: 0 the gate passes, 1 it fails."""
     if isinstance(results, str):
         log(f"FAIL {results}")
         return 1

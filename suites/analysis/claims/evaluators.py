@@ -159,7 +159,8 @@ def compare(df: Arms, e: Element, n_boot: int, seed: int) -> ElementResult:
     r.ci = _ci({s: (a, b)}, _boot_diff, n_boot, seed)
     r.bounds = _bounds(e)
     r.sd_unit = math.sqrt(a.var(ddof=1) + b.var(ddof=1))
-    top = None if math.isnan(cap(df, s, e.method)) else cap(df, s, e.method)
+    top = cap(df, s, e.method)
+    top = None if math.isnan(top) else top
     pv = _oriented(e, lambda c: perm.mean_difference(a, b, c, top, seed=seed))
     r.cap_floor = max((max(perm.cap_floor(a, b, sign * c, top)) for c in thresholds(e.hypothesis, e.margin)),
                       default=0.0)
