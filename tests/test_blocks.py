@@ -10,10 +10,20 @@ from suites.definition.registry import load_suite
 from suites.execution.cost import estimate_seconds, rate
 from suites.execution.runner import MAX_BLOCK, SMOKE_CAPS, SMOKE_DQFD_EPISODES, blocks, eta_seconds, plan
 from suites.execution.trial import block_id
+from suites.execution import rates
 from suites.store import runs
 
 
-def test_block_sizes_fill_the_cpus_and_are_capped():
+@pytest.fixture
+def table_rates(monkeypatch, tmp_path):
+    """The fallback table's rates, whatever CPU this is: a split follows the costs it is given, and a
+    machine's own calibration (or another CPU's published timings) gives other costs."""
+    fixed = rates.load(cache_dir=tmp_path, published=tmp_path, cpu="no published run")
+    monkeypatch.setattr(rates, "current", lambda cache_dir=None: fixed)
+    return fixed
+
+
+def test_block_sizes_fill_the_cpus_and_are_capped(table_rates):
     the_plan = plan(load_suite("normal"), seeds=20)
     ppo = [t for t in the_plan.trials if t.setting.name == "cartpole" and t.method.name == "ppo"]
     assert [len(g) for g in blocks(ppo, cpus=1)] == [MAX_BLOCK, MAX_BLOCK]  # one CPU: the largest blocks
@@ -21,7 +31,7 @@ def test_block_sizes_fill_the_cpus_and_are_capped():
     assert [len(g) for g in blocks(ppo[:1], cpus=8)] == [1]
 
 
-def test_blocks_group_one_setting_and_method_in_near_equal_sizes():
+def test_blocks_group_one_setting_and_method_in_near_equal_sizes(table_rates):
     the_plan = plan(load_suite("sparse_reward"), seeds=13)
     groups = blocks(the_plan.trials, cpus=2)
     assert sum(map(len, groups)) == len(the_plan.trials)
