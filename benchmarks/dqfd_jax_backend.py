@@ -1,9 +1,9 @@
-"""A JAX backend for :class:`baselines.dqfd.DQfD`: the compiler the suite did not choose, kept here so
+"""A JAX backend for :class:`rlbnk_baselines.dqfd.DQfD`: the compiler the suite did not choose, kept here so
 that the choice can be measured again in a real block (``test_dqfd_reference.py``).
 
 It plugs into the learner's backend seam (``DQfD.backend``; ``install`` swaps it in for the duration
 of a benchmark). The update is ``jit(vmap(...))`` over the block's seeds on the learner's flat
-parameter rows (``dqfd.Layout``), with the loss of ``baselines/dqfd.py`` written for JAX's autograd,
+parameter rows (``dqfd.Layout``), with the loss of ``rlbnk_baselines/dqfd.py`` written for JAX's autograd,
 Adam with torch's formula and the target copy inside the compiled call; acting is a jitted greedy
 forward. The replay draw, the batch and the priorities stay the numpy ones. After every update the
 new parameters are copied into the learner's arrays, so that its policies, checkpoints and
@@ -31,7 +31,7 @@ def import_jax():
 
 
 def dqfd_loss(jax, cfg, n_actions: int, q_values, l2):
-    """One seed's DQfD loss in JAX (the loss of ``baselines/dqfd.py``): (params, target params, batch) ->
+    """One seed's DQfD loss in JAX (the loss of ``rlbnk_baselines/dqfd.py``): (params, target params, batch) ->
     (loss, |1-step TD|), for a network ``q_values(params, x (N, d)) -> (N, A)`` and its L2 term ``l2(params)``."""
     jnp, lax = jax.numpy, jax.lax
 
@@ -57,7 +57,7 @@ def dqfd_loss(jax, cfg, n_actions: int, q_values, l2):
 
 
 class JaxBackend:
-    """The interface of ``baselines.dqfd_numpy.NumpyBackend``: greedy, q_values, train_step."""
+    """The interface of ``rlbnk_baselines.dqfd_numpy.NumpyBackend``: greedy, q_values, train_step."""
 
     def __init__(self, config, layout):
         jax = self.jax = import_jax()
@@ -125,7 +125,7 @@ class JaxBackend:
 @contextlib.contextmanager
 def install():
     """While open, every DQfD learner built gets a :class:`JaxBackend` (whatever its config says)."""
-    import baselines.dqfd as dqfd
+    import rlbnk_baselines.dqfd as dqfd
 
     make = dqfd.make_backend
     dqfd.make_backend = lambda config, layout: JaxBackend(config, layout)

@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from baselines.ppo import PPO, PPOConfig, Rollout
+from rlbnk_baselines.ppo import PPO, PPOConfig, Rollout
 from rlbnk.policies import ConcatPolicy, SwitchPolicy
 from suites.envs.cartpole import make_cartpole
 
@@ -53,7 +53,7 @@ def test_vector_cartpole_step(benchmark, seeds):
 
 @pytest.mark.parametrize("game", ["catcher", "flappybird"])
 def test_ple_block_step(benchmark, game):
-    """One step of 10 PLE games as a list (baselines.vector_env.EnvList): compare with the acting
+    """One step of 10 PLE games as a list (rlbnk_baselines.vector_env.EnvList): compare with the acting
     cost per block step to see whether the list is the bottleneck."""
     from suites.definition.registry import load_tasks
     from suites.envs.vector import make_vector_env

@@ -1,7 +1,7 @@
 """The compiled-update reference for DQfD: how fast the arithmetic of one DQfD update can go on one
 core, side by side with the learner (issue 27).
 
-The reference is the update of ``baselines.dqfd`` written in JAX, ``jit`` of ``vmap`` over S seeds, in
+The reference is the update of ``rlbnk_baselines.dqfd`` written in JAX, ``jit`` of ``vmap`` over S seeds, in
 float32, with the shapes of ``DQfDConfig``: batch 64, a 2x64 tanh network, the 1-step and n-step
 double-Q Huber TD terms (online argmax, target value, the online and target nets on the next and
 n-step states), the large-margin loss on demonstration rows, L2 on the weight matrices, importance
@@ -33,7 +33,7 @@ import time
 import numpy as np
 import pytest
 
-from baselines.dqfd import DQfDConfig
+from rlbnk_baselines.dqfd import DQfDConfig
 from dqfd_jax_backend import ONE_THREAD, dqfd_loss
 from test_training_speed import dqfd_rates  # pytest puts benchmarks/ on sys.path: the same module
 
@@ -171,7 +171,7 @@ def test_reference_is_the_learners_update(jax, cartpole_demos):
     """The reference computes what the learner computes: on one prioritized batch of the learner's
     replay, the same |1-step TD| and the same gradient (float32 tolerance), so the two rates compare
     the same update."""
-    from baselines.dqfd import DQfD
+    from rlbnk_baselines.dqfd import DQfD
 
     cfg = DQfDConfig()
     agent = DQfD(4, 2, cfg, seeds=[0, 1], demos=cartpole_demos)

@@ -4,11 +4,11 @@ machine, measured next to the learners (``test_training_speed.py``).
 Each ceiling times only the work an algorithm cannot skip, at the implementation's own shapes and
 float32:
 - PPO: the matrix products of one update (K epochs of forward and backward of the actor and the
-  critic on the rollout's ``update_timestep`` steps), per seed, as ``baselines.ppo`` runs them; plus
+  critic on the rollout's ``update_timestep`` steps), per seed, as ``rlbnk_baselines.ppo`` runs them; plus
   the least acting can cost, the actor's forward on one observation per seed and one step of the
   vector CartPole, for a block of S seeds.
 - DQfD: the matrix products of one update of S seeds (online net on s, online and target nets on
-  [s' | s_n], backward on s), as ``baselines.dqfd`` stacks them. DQfD makes one update per env step,
+  [s' | s_n], backward on s), as ``rlbnk_baselines.dqfd`` stacks them. DQfD makes one update per env step,
   so a block of S seeds can take at most S / (that time) env steps per second.
 
 Everything else (sampling, the buffers, returns, softmax and tanh in the update, Adam, the
@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.dqfd import DQfDConfig
-from baselines.ppo import PPO, PPOConfig, stacked_forward
+from rlbnk_baselines.dqfd import DQfDConfig
+from rlbnk_baselines.ppo import PPO, PPOConfig, stacked_forward
 from suites.envs.vector import VectorCartPole
 
 S = 10  # the block size the goals name
@@ -45,7 +45,7 @@ def flops(shapes: list[tuple]) -> int:
 
 
 def ppo_update_shapes(cfg: PPOConfig, in_dim: int = OBS) -> list[tuple]:
-    """The products of one seed's update (baselines.ppo._update_stack: a stack of one seed)."""
+    """The products of one seed's update (rlbnk_baselines.ppo._update_stack: a stack of one seed)."""
     T, h = cfg.update_timestep, cfg.hidden
     per_net = lambda out: [  # noqa: E731  forward, then stacked_backward's products
         (1, T, in_dim, h), (1, T, h, h), (1, T, h, out),
@@ -55,7 +55,7 @@ def ppo_update_shapes(cfg: PPOConfig, in_dim: int = OBS) -> list[tuple]:
 
 
 def dqfd_update_shapes(cfg: DQfDConfig, seeds: int = S) -> list[tuple]:
-    """The products of one update of ``seeds`` seeds (baselines.dqfd.loss_and_grad, feature-major)."""
+    """The products of one update of ``seeds`` seeds (rlbnk_baselines.dqfd.loss_and_grad, feature-major)."""
     B, h, d = cfg.batch_size, cfg.hidden, OBS + 1  # + the row of ones that carries the bias
     forward = lambda lead, cols: [(*lead, h, d, cols), (*lead, h, h + 1, cols), (*lead, ACTIONS, h + 1, cols)]  # noqa: E731
     backward = [(seeds, ACTIONS, B, h + 1), (seeds, h, ACTIONS, B), (seeds, h, B, h + 1),

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from baselines.ppo import PPO, PPOConfig
+from rlbnk_baselines.ppo import PPO, PPOConfig
 from rlbnk.policies import ConcatPolicy, SwitchPolicy
 from suites.envs.vector import VectorCartPole
 
@@ -59,7 +59,7 @@ def test_ppo_block_throughput(benchmark, kind, seeds, module):
 def dqfd_rates(seeds: int, demos, backend: str = "numba") -> tuple[float, float]:
     """(env steps/s over DQFD_STEPS per seed after pre-training, pre-training seed-updates/s) of one
     DQfD block (also the learner's side of benchmarks/test_dqfd_reference.py)."""
-    from baselines.dqfd import DQfD, DQfDConfig
+    from rlbnk_baselines.dqfd import DQfD, DQfDConfig
 
     agent = DQfD(4, 2, DQfDConfig(backend=backend), seeds=list(range(seeds)), demos=demos)
     t0 = time.perf_counter()

@@ -1,11 +1,11 @@
 """The two hybrid policies of section 4.2, as guides that plug into a policy-gradient learner.
 
 A guide answers two questions per step, for a batch of observations (N, d), one row per seed (the
-seam the PPO learner in ``baselines.ppo`` calls):
+seam the PPO learner in ``rlbnk_baselines.ppo`` calls):
 
 - ``augment_batch(obs)``: the refine module's input. RLBNK-concat (eq. 18) feeds [s, p]; RLBNK-switch
   feeds s. ``extra_batch(obs)`` is the part after s alone (p, or (N, 0)): a learner that rescales s
-  (``baselines.obs_scale``) builds [scale(s), extra_batch(s)], the knowledge module still seeing raw s.
+  (``rlbnk_baselines.obs_scale``) builds [scale(s), extra_batch(s)], the knowledge module still seeing raw s.
 - ``advise_batch(obs)``: the actions that override the refine module, their confidence and where they
   do, or None. RLBNK-switch (eq. 19) lets the knowledge module act with argmax(p) when max(p) > threshold.
 

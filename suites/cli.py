@@ -1,5 +1,8 @@
 """Command line: ``python -m suites list | run | report | publish | docs | ...`` (docs/cli.md).
 
+Each subcommand's parser names its handler (``set_defaults(func=...)``); a handler imports what it
+needs inside, so ``--help`` and a bad argument answer without loading torch, Ray and pandas.
+
 Exit status: 0 success, 1 some trials failed, 2 bad input (one line on stderr, nothing written),
 130 interrupted (Ctrl-C; the run resumes with --resume).
 """
@@ -59,15 +62,27 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {self.prog}: {message} (see --help)\n")
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rlbnk-suite")
+    except PackageNotFoundError:  # a checkout on sys.path without an install
+        return "0.1.0 (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m suites", description="RLBNK reproduction suite")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     listing = sub.add_parser("list", help="list suites, their settings and methods")
+    listing.set_defaults(func=cmd_list)
     listing.add_argument("suite", nargs="?", help="only this suite: a name, or a path to a suite file (with the "
                          "tasks.toml and methods.toml of its folder)")
 
     run = sub.add_parser("run", help="run a suite under Ray Tune, then write its report")
+    run.set_defaults(func=cmd_run)
     run.add_argument("suite", help="suite name (see `list`), or a path to a suite file: a name containing '/' or "
                      "ending in .toml (tasks.toml and methods.toml in its folder add or override tasks and methods)")
     run.add_argument("--seeds", type=_seeds, help="number of seeds (0..N-1), or 'auto': rounds of seeds, added "
@@ -94,31 +109,38 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-report", action="store_true", help="skip the report at the end")
 
     report = sub.add_parser("report", help="regenerate figures and tables from run folders (each its own report)")
+    report.set_defaults(func=cmd_report)
     report.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR")
 
     board = sub.add_parser("leaderboard", help="rank methods per setting over one or more run folders")
+    board.set_defaults(func=cmd_leaderboard)
     board.add_argument("run_dirs", type=Path, nargs="+")
     board.add_argument("--out", type=Path, default=Path("results") / "leaderboard",
                        help="output folder (default results/leaderboard)")
 
     compare = sub.add_parser("compare", help="two runs of the same settings: did what the methods learn change?")
+    compare.set_defaults(func=cmd_compare)
     compare.add_argument("run_a", type=Path, metavar="RUN_A")
     compare.add_argument("run_b", type=Path, metavar="RUN_B")
     compare.add_argument("--out", type=Path, help="also write the table as CSV here")
 
     conditions = sub.add_parser("conditions", help="claim x condition -> verdict: the Figure 7 (CartPole) claims "
                                 "tested alone in each condition of the runs' normal-reward CartPole settings")
+    conditions.set_defaults(func=cmd_conditions)
     conditions.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR",
                             help="finished run folders; a condition two runs share is taken from the first")
     conditions.add_argument("--out", type=Path, help="also write the long table as CSV here")
 
-    check = sub.add_parser("check", help="regression gate: smoke of every suite + comparison with results/reference")
+    check = sub.add_parser("check", help="regression gate: smoke of every suite + comparison with its reference "
+                           "(suites/config/gate/)")
+    check.set_defaults(func=cmd_check)
     check.add_argument("--update", action="store_true", help="write the reference from this run instead")
     check.add_argument("--num-cpus", type=_positive_int, help="CPUs of the local Ray (default: all)")
     check.add_argument("--no-smoke", action="store_true",
                        help="skip gate 1 (`all --smoke`), when the tests have just run it (CI)")
 
     expert = sub.add_parser("expert", help="train a PPO expert of a task (writes suites/experts/<task>-<name>.npz)")
+    expert.set_defaults(func=cmd_expert)
     expert.add_argument("action", choices=["train"])
     expert.add_argument("task", choices=["cartpole"])
     expert.add_argument("--seed", type=int, default=0)
@@ -130,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "another, e.g. ppo100)")
     calibrate = sub.add_parser("calibrate", help="time each learner on this machine (under a minute) for the "
                                "dry-run's estimate and the block sizes; or, --check, a finished run against it")
+    calibrate.set_defaults(func=cmd_calibrate)
     calibrate.add_argument("--cache-dir", type=Path, help="where the rates are kept (default results/cache)")
     calibrate.add_argument("--jobs", type=_positive_int, help="timings run at once, one per CPU, as a run loads "
                            "the machine (default: the CPUs this process may use)")
@@ -144,6 +167,7 @@ def add_publishing_commands(sub) -> None:
     publish = sub.add_parser("publish", help="copy a finished run into results/published/<suite>-<seeds>/ (records "
                              "without wall_time, manifest without this machine's paths, timings, report), then "
                              "regenerate docs/results.md and the README's results block")
+    publish.set_defaults(func=cmd_publish)
     publish.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     publish.add_argument("--to", type=Path, metavar="DIR", help="publish here instead (default "
                          "results/published/<suite>-<seeds>)")
@@ -153,9 +177,11 @@ def add_publishing_commands(sub) -> None:
                          "to <suite>-<seeds>-partial; `run SUITE --resume` of that folder goes on from them")
     docs = sub.add_parser("docs", help="regenerate the generated pages (docs/cli.md, docs/results.md, the claim "
                           "catalogue in docs/claims.md, the README's results block)")
+    docs.set_defaults(func=cmd_docs)
     docs.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated page is out of date")
     study = sub.add_parser("demos-study", help="the NIW tables each way of collecting the demonstrations gives, "
                            "against the paper's Tables 2-4 (a few minutes; results/published/demo-protocols/)")
+    study.set_defaults(func=cmd_demos_study)
     study.add_argument("--tasks", nargs="+", default=None, metavar="TASK", help="default cartpole catcher flappybird")
     study.add_argument("--out", type=Path, metavar="DIR", help="default results/published/demo-protocols")
     study.add_argument("--seeds", type=_positive_int, default=5, help="demonstration seeds per protocol (default 5)")
@@ -166,9 +192,34 @@ def cmd_publish(args) -> int:
     from suites.publish import publish
 
     _run_folders([args.run_dir])
-    publish(args.run_dir, to=args.to, force=args.force, pages=not args.no_pages, partial=args.partial,
-            log=lambda line: print(line, flush=True))
+    publish(args.run_dir, to=args.to, force=args.force, partial=args.partial, log=lambda line: print(line, flush=True))
+    if not args.no_pages:
+        _write_pages()
     return 0
+
+
+def _write_pages() -> None:
+    from suites.pages import write_pages
+
+    for page in write_pages(build_parser()):
+        print(f"wrote {page}")
+
+
+def cmd_leaderboard(args) -> int:
+    from suites.analysis.leaderboard import write_leaderboard
+
+    _run_folders(args.run_dirs)
+    check_writable(args.out, "--out")
+    write_leaderboard(args.run_dirs, args.out)
+    return 0
+
+
+def cmd_check(args) -> int:
+    from suites.check import run_check
+
+    _warn_drift()
+    return run_check(update=args.update, num_cpus=args.num_cpus, smoke=not args.no_smoke,
+                     log=lambda line: print(line, flush=True))
 
 
 def cmd_demos_study(args) -> int:
@@ -185,24 +236,20 @@ def cmd_demos_study(args) -> int:
               + f" {row.pairs:>6} pairs: distance {row.distance:.3f} +- {row.sd:.3f} over {row.seeds} seeds, "
               f"paper's threshold on {row.agree:.1f}/{row.features} features")
     if not args.no_pages:
-        from suites.pages import write_pages
-
-        for page in write_pages():
-            print(f"wrote {page}")
+        _write_pages()
     print(f"-> {out}")
     return 0
 
 
 def cmd_docs(args) -> int:
-    from suites.pages import stale_pages, write_pages
+    from suites.pages import stale_pages
 
     if args.check:
-        stale = stale_pages()
+        stale = stale_pages(build_parser())
         for page in stale:
             print(f"out of date: {page} (python -m suites docs writes it)", file=sys.stderr)
         return 1 if stale else 0
-    for page in write_pages():
-        print(f"wrote {page}")
+    _write_pages()
     return 0
 
 
@@ -227,6 +274,7 @@ def _phi(text: str) -> float:
 def add_policy_commands(sub) -> None:
     """``watch`` and ``evaluate``: what the saved policies of a run (policies/) are for."""
     watch = sub.add_parser("watch", help="a saved policy playing its setting, as an animated GIF")
+    watch.set_defaults(func=cmd_watch)
     watch.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     watch.add_argument("--setting", required=True)
     watch.add_argument("--method", required=True)
@@ -236,12 +284,13 @@ def add_policy_commands(sub) -> None:
     watch.add_argument("--out", type=Path, help="GIF file (default RUN_DIR/watch/<setting>__<method>__seed<N>.gif)")
     validate = sub.add_parser("validate-stats", help="null and power simulations of the verdict procedure (error "
                               "rates with 95%% intervals, on synthetic data and a stored run's per-seed metrics)")
+    validate.set_defaults(func=cmd_validate)
     validate.add_argument("--reps", type=_positive_int, default=None,
                           help="replications per simulation (default 1000; --quick: 150)")
     validate.add_argument("--quick", action="store_true", help="the CI part: fewer scenarios and replications")
     validate.add_argument("--per-seed", type=Path, action="append", default=None, metavar="CSV",
-                          help="a stored run's per-seed table (default: results/published/*/per_seed.csv); its "
-                               "settings are split by the suite that defines them")
+                          help="a stored run's per-seed table (default: each paper suite's main published run, "
+                               "suites/measured/per_seed/); its settings are split by the suite that defines them")
     validate.add_argument("--spending", choices=("pocock", "obrien-fleming"), action="append", default=None,
                           help="the spending rule(s) to simulate (default: both; --quick: pocock)")
     validate.add_argument("--data", choices=("both", "synthetic", "stored"), default="both",
@@ -250,6 +299,7 @@ def add_policy_commands(sub) -> None:
     validate.add_argument("--out", type=Path, default=None, help="also write the tables (markdown) to this file")
     evaluate = sub.add_parser("evaluate", help="re-evaluate every saved CartPole policy of a run under new "
                               "physics or observation noise (writes RUN_DIR/evaluations/)")
+    evaluate.set_defaults(func=cmd_evaluate)
     evaluate.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     condition = evaluate.add_mutually_exclusive_group(required=True)
     condition.add_argument("--physics", type=_physics_item, nargs="+", metavar="KEY=VALUE",
@@ -295,9 +345,10 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def cmd_list(target: str | None = None) -> int:
+def cmd_list(args) -> int:
     from suites.definition.registry import extended, list_suites, load_methods, suite_named
 
+    target = args.suite
     suites = [suite_named(target)] if target else [suite_named(name) for name in list_suites()]
     with extended(suites[0].definitions if target else None):  # a suite file's own methods are listed too
         methods = load_methods()
@@ -534,38 +585,7 @@ def main(argv: list[str] | None = None) -> int:
     from suites.execution.runner import RunError
 
     try:
-        if args.command == "list":
-            return cmd_list(args.suite)
-        if args.command == "run":
-            return cmd_run(args)
-        if args.command == "report":
-            return cmd_report(args)
-        if args.command == "leaderboard":
-            from suites.analysis.leaderboard import write_leaderboard
-
-            _run_folders(args.run_dirs)
-            check_writable(args.out, "--out")
-            write_leaderboard(args.run_dirs, args.out)
-            return 0
-        if args.command in ("compare", "conditions"):
-            return cmd_compare(args) if args.command == "compare" else cmd_conditions(args)
-        if args.command == "check":
-            from suites.check import run_check
-
-            _warn_drift()
-            return run_check(update=args.update, num_cpus=args.num_cpus, smoke=not args.no_smoke,
-                             log=lambda line: print(line, flush=True))
-        if args.command == "validate-stats":
-            return cmd_validate(args)
-        if args.command == "demos-study":
-            return cmd_demos_study(args)
-        if args.command in ("publish", "docs"):
-            return cmd_publish(args) if args.command == "publish" else cmd_docs(args)
-        if args.command in ("watch", "evaluate"):
-            return cmd_watch(args) if args.command == "watch" else cmd_evaluate(args)
-        if args.command == "calibrate":
-            return cmd_calibrate(args)
-        return cmd_expert(args)
+        return args.func(args)
     except (*USER_ERRORS, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -23,11 +23,11 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+from suites.locations import PUBLISHED, checkout
 from suites.store.runs import (RunDirError, WALL_TIME_COLUMNS, atomic_write_bytes, check_writable, gather,
                                read_manifest, read_records, write_manifest)
 
-ROOT = Path(__file__).resolve().parent.parent  # the checkout
-PUBLISHED = ROOT / "results" / "published"
+ROOT = checkout() or Path.cwd()  # paths under it are shown relative to it
 COMPRESSION = "zstd"
 
 
@@ -71,8 +71,7 @@ def check_publishable(run_dir: Path, manifest: dict, partial: bool = False) -> N
         raise RunDirError(f"{run_dir}: no records.parquet (not a finished run folder)")
 
 
-def publish(run_dir: Path, to: Path | None = None, force: bool = False, pages: bool = True, partial: bool = False,
-            log=print) -> Path:
+def publish(run_dir: Path, to: Path | None = None, force: bool = False, partial: bool = False, log=print) -> Path:
     """``partial``: a run still going (or stopped), its finished seeds only, to
     ``<suite>-<seeds>-partial``; ``run --resume`` of the published folder goes on from them."""
     from suites.analysis.report import make_report
@@ -81,7 +80,7 @@ def publish(run_dir: Path, to: Path | None = None, force: bool = False, pages: b
     run_dir = Path(run_dir).resolve()
     manifest = read_manifest(run_dir, require=("suite", "status"))
     check_publishable(run_dir, manifest, partial)
-    dest = Path(to) if to is not None else PUBLISHED / (published_name(manifest) + ("-partial" if partial else ""))
+    dest = (Path(to) if to is not None else PUBLISHED / (published_name(manifest) + ("-partial" if partial else ""))).resolve()
     if dest.exists() and any(dest.iterdir()):
         if not force:
             raise RunDirError(f"{dest}: already holds a published run (--force replaces it)")
@@ -106,10 +105,5 @@ def publish(run_dir: Path, to: Path | None = None, force: bool = False, pages: b
     make_report(dest, log=log)
     size = sum(p.stat().st_size for p in dest.rglob("*") if p.is_file())
     log(f"published {run_dir.name} -> {dest} ({size / 1e6:.1f} MB)")
-    if pages:
-        from suites.pages import write_pages
-
-        for page in write_pages():
-            log(f"wrote {page}")
     return dest
 

@@ -19,6 +19,15 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN and threading.current_threa
 
 
 @pytest.fixture(scope="session")
+def installed(tmp_path_factory):
+    """A wheel of this checkout in a fresh venv, used from another folder (tests/installed.py); the
+    tests that use it share ``xdist_group("install")``, so one worker builds it once."""
+    from installed import install
+
+    return install(tmp_path_factory.mktemp("install"))
+
+
+@pytest.fixture(scope="session")
 def cartpole_expert():
     """The shipped PPO expert of CartPole and its metadata."""
     return load_expert("cartpole", "ppo")

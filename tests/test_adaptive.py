@@ -80,6 +80,7 @@ def test_claim_arms_map_noise_levels_to_their_setting():
     assert adaptive.claim_pairs(claims[0], load_suite("normal")) is None
 
 
+@pytest.mark.slow  # every look tests the sparse-reward claims
 def test_rounds_add_seeds_only_where_claims_are_undecided(tmp_path, fake):
     run_dir, failed = run(tmp_path)
     assert not failed
@@ -110,6 +111,7 @@ def test_rounds_add_seeds_only_where_claims_are_undecided(tmp_path, fake):
     assert all(r.cap_reached for r in results if r.verdict == "inconclusive") or looks < 3
 
 
+@pytest.mark.slow  # every look tests the sparse-reward claims
 def test_an_interrupted_adaptive_run_resumes(tmp_path, monkeypatch):
     whole = FakeExecutor()
     monkeypatch.setattr(adaptive, "execute", whole)
@@ -135,6 +137,7 @@ def test_bad_adaptive_options_are_one_line_errors(tmp_path, fake):
     assert not fake.calls
 
 
+@pytest.mark.slow  # every look tests the sparse-reward claims
 def test_a_finished_fixed_run_continues_as_the_first_round(tmp_path, monkeypatch):
     from suites.execution.runner import plan
 
@@ -153,6 +156,7 @@ def test_a_finished_fixed_run_continues_as_the_first_round(tmp_path, monkeypatch
     assert manifest["plan"]["seeds"] == "auto" and manifest["continued_from_fixed_seeds"] == 5
 
 
+@pytest.mark.slow  # every look tests the sparse-reward claims
 def test_a_cap_is_raised_only_before_the_last_look_and_spends_what_is_left(tmp_path, monkeypatch):
     monkeypatch.setattr(adaptive, "execute", FakeExecutor())
     run(tmp_path / "finished", max_seeds=10)

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("rlbnk", "baselines", "suites")
+PACKAGES = ("rlbnk", "rlbnk_baselines", "suites")
 
 
 def module_name(path: Path) -> str:
@@ -55,9 +55,74 @@ def test_the_graph_was_read():
     ("suites.analysis", ("suites.execution",)),
     ("suites.store", ("suites.execution", "suites.analysis")),
     ("suites.definition", ("suites.execution", "suites.analysis", "suites.store")),
-    ("rlbnk", ("suites", "baselines")),
-    ("baselines", ("suites",)),
+    ("rlbnk", ("suites", "rlbnk_baselines")),
+    ("rlbnk_baselines", ("suites",)),
 ])
 def test_a_room_never_reaches_into_another(room, forbidden):
     bad = {m: sorted(d for d in reach(m) if d.startswith(forbidden)) for m in under(room)}
     assert not {m: d for m, d in bad.items() if d}, f"{room} imports {forbidden}"
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted: every circle
+    of imports lies inside one."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in graph:
+                continue
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            part = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                part.append(w)
+                if w == v:
+                    break
+            if len(part) > 1:
+                out.append(sorted(part))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def _without_packages(graph):
+    """Edges to a package's ``__init__`` only where it holds code: ``from suites.execution import rates``
+    reads the package's face, which imports nothing of its own."""
+    faces = {m for m in graph if not graph[m] and any(k.startswith(m + ".") for k in graph)}
+    return {m: {d for d in deps if d not in faces} for m, deps in graph.items()}
+
+
+def room_of(module: str) -> str:
+    """A module's room: a top-level package's first two name parts (``suites.execution``), a file of
+    ``suites`` itself (``suites.cli``) its own."""
+    return ".".join(module.split(".")[:2])
+
+
+def test_no_module_imports_itself_through_others():
+    """No circle of imports, those inside functions too (a lazy import hides a circle, it does not
+    remove it); so the floors of the import graph are a true order and no arrow runs back up."""
+    assert cycles(_without_packages(GRAPH)) == []
+
+
+def test_the_rooms_form_an_order():
+    rooms: dict[str, set[str]] = {}
+    for module, deps in _without_packages(GRAPH).items():
+        rooms.setdefault(room_of(module), set()).update(room_of(d) for d in deps if room_of(d) != room_of(module))
+    assert cycles(rooms) == []
+
+
+def test_a_circle_is_found():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert cycles(graph) == [["a", "b", "c"]] and cycles({"a": {"b"}, "b": set()}) == []

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from baselines.bc import BCConfig, train_bc
+from rlbnk_baselines.bc import BCConfig, train_bc
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +83,8 @@ def test_rejects_bad_input():
 
 
 def test_stacked_act_gives_each_row_its_own_policys_action(cartpole_demos):
-    from baselines.bc import stacked_act
-    from baselines.obs_scale import ObsScale
+    from rlbnk_baselines.bc import stacked_act
+    from rlbnk_baselines.obs_scale import ObsScale
 
     policies = [train_bc(cartpole_demos, 2, BCConfig(max_epochs=3), seed=s) for s in range(3)]
     act_rows = stacked_act(policies)

@@ -212,21 +212,27 @@ def test_resume_with_a_corrupt_knowledge_module(tmp_path):
 
 
 @pytest.mark.slow
-def test_smoke_run_of_every_suite_end_to_end(tmp_path):
-    """`all` includes every suite of the paper's settings: each setting of each runs through the CLI at a
-    tiny budget (the studies beyond the paper have smoke tests of their own). The one run then serves
-    what a user does next: its files, the report again from the records, the leaderboard, publishing."""
+@pytest.mark.xdist_group("install")
+def test_smoke_run_of_every_suite_end_to_end(installed, tmp_path):
+    """`all` includes every suite of the paper's settings: each setting of each runs at a tiny budget
+    (the studies beyond the paper have smoke tests of their own), through the installed package from a
+    folder outside the checkout (tests/installed.py), as a user runs it. The one run then serves what a
+    user does next: its files, the report again from the records, the leaderboard, publishing (a
+    published report re-made from its records alone: tests/test_published.py)."""
     from suites.definition.registry import DEFS_DIR, list_suites, load_suite, read_file
 
     included = read_file(DEFS_DIR / "all.toml")["include"]
     assert set(list_suites()) - set(included) - {"all"} == set(BEYOND_THE_PAPER)
-    run_dir = tmp_path / "all"
     mask = os.umask(0o022)  # the run inherits it, as from a user's shell
     try:
-        out = cli("run", "all", "--smoke", "--num-cpus", "2", "--out", str(run_dir), timeout=1800)
+        out = installed.suites("run", "all", "--smoke", "--num-cpus", "2", timeout=1800)
     finally:
         os.umask(mask)
     assert out.returncode == 0, out.stdout + out.stderr
+    runs = list((installed.work / "results" / "runs" / "all").iterdir())  # no --out: under the working folder
+    assert len(runs) == 1 and f"done: {runs[0]}" in out.stdout
+    run_dir = runs[0]
+    assert "warning: no requirements.lock" in out.stdout + out.stderr  # an installed copy says what it cannot check
     written = [run_dir / "records.parquet", run_dir / "manifest.json",
                *(p for d in ("trials", "policies", "artifacts", "report") for p in (run_dir / d).iterdir())]
     assert {p.relative_to(run_dir).as_posix(): oct(p.stat().st_mode & 0o777) for p in written
@@ -243,6 +249,7 @@ def test_smoke_run_of_every_suite_end_to_end(tmp_path):
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["status"] == "finished" and manifest["failed_trials"] == []
     assert manifest["packages"]["torch"].startswith("2.13")
+    assert manifest["git"] == {"commit": None, "dirty": None}  # not a checkout
     assert all(len(h) == 64 for h in manifest["demonstrations"].values())
     report = run_dir / "report"
     assert {"fig_normal.png", "fig_sparse_reward.png", "fig_generalization.png", "fig_noise.png",
@@ -259,29 +266,24 @@ def test_smoke_run_of_every_suite_end_to_end(tmp_path):
     # the report regenerates from the records alone, byte for byte
     files = sorted(p.name for p in report.iterdir())
     first = {name: (report / name).read_bytes() for name in files}
-    again = cli("report", str(run_dir))
+    again = installed.suites("report", str(run_dir))
     assert again.returncode == 0, again.stderr
     assert {name: (report / name).read_bytes() for name in files} == first
-    board = cli("leaderboard", str(run_dir), "--out", str(tmp_path / "board"))
+    board = installed.suites("leaderboard", str(run_dir), "--out", str(tmp_path / "board"))
     assert board.returncode == 0, board.stderr
     assert "| 1 |" in (tmp_path / "board" / "leaderboard.md").read_text()
     assert (tmp_path / "board" / "leaderboard.csv").exists() and (tmp_path / "board" / "leaderboard.html").exists()
-    # published, then re-made from the published folder alone: the same claims and headline
-    shown = tmp_path / "published"
-    published = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
+    # published (no pages: an installed copy has none to write), its report the run's claims and headline
+    published = installed.suites("publish", str(run_dir), "--no-pages")
     assert published.returncode == 0, published.stderr
-    assert f"published all -> {shown}" in published.stdout
+    shown = installed.work / "results" / "published" / "all-smoke"
+    assert f"published {run_dir.name} -> {shown}" in published.stdout
     assert "wall_time" not in pd.read_parquet(shown / "records.parquet").columns
-    assert str(tmp_path) not in (shown / "manifest.json").read_text()
-    copy = tmp_path / "copy"
-    copy.mkdir()
-    for name in ("records.parquet", "manifest.json", "timings.csv"):
-        (copy / name).write_bytes((shown / name).read_bytes())
-    again = cli("report", str(copy))
-    assert again.returncode == 0, again.stderr
-    for name in ("claims.csv", "headline.md"):
-        assert (copy / "report" / name).read_bytes() == (shown / "report" / name).read_bytes(), name
-    refused = cli("publish", str(run_dir), "--to", str(shown), "--no-pages")
+    assert str(installed.work) not in (shown / "manifest.json").read_text()
+    assert (shown / "report" / "claims.csv").read_bytes() == first["claims.csv"]  # records without wall_time
+    same = lambda text: [ln for ln in text.splitlines() if "manifest sha256" not in ln]  # noqa: E731 (its own manifest)
+    assert same((shown / "report" / "headline.md").read_text()) == same(first["headline.md"].decode())
+    refused = installed.suites("publish", str(run_dir), "--no-pages")
     assert refused.returncode == 2 and "already holds a published run (--force replaces it)" in refused.stderr
 
 

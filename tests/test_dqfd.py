@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.configs import DQFD_BACKENDS
-from baselines.dqfd import DQfD, DQfDConfig, double_q_target, margin_loss, stacked_forward
-from baselines.mlp import mlp
-from baselines.replay import (NStepAccumulator, NStepBuffer, PrioritizedReplay, Transition, demo_transitions,
+from rlbnk_baselines.configs import DQFD_BACKENDS
+from rlbnk_baselines.dqfd import DQfD, DQfDConfig, double_q_target, margin_loss, stacked_forward
+from rlbnk_baselines.mlp import mlp
+from rlbnk_baselines.replay import (NStepAccumulator, NStepBuffer, PrioritizedReplay, Transition, demo_transitions,
                               importance_weights, transition_rows)
 from suites.envs.vector import VectorCartPole
 

@@ -1,5 +1,5 @@
-"""The compiled DQfD backend (baselines/dqfd_numba.py) against the numpy reference (baselines/dqfd_numpy.py,
-baselines/replay.py): the same draws, the same update to float32 rounding, the same greedy actions.
+"""The compiled DQfD backend (rlbnk_baselines/dqfd_numba.py) against the numpy reference (rlbnk_baselines/dqfd_numpy.py,
+rlbnk_baselines/replay.py): the same draws, the same update to float32 rounding, the same greedy actions.
 (Both against torch, and each seed's independence of its block, are in tests/test_dqfd.py.)"""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines import dqfd_numba as K
-from baselines.dqfd import DQfD, DQfDConfig
+from rlbnk_baselines import dqfd_numba as K
+from rlbnk_baselines.dqfd import DQfD, DQfDConfig
 from test_dqfd import add, agent_transition, fake_demos
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import suites.experts.train as train
-from baselines.expert import evaluate
+from rlbnk_baselines.expert import evaluate
 from suites.cli import build_parser, cmd_expert
 from suites.envs.cartpole import make_cartpole
 from suites.experts import available, load_expert

@@ -1,4 +1,4 @@
-"""The fixed observation scaling (baselines.obs_scale) and the learners that take it: a learner with
+"""The fixed observation scaling (rlbnk_baselines.obs_scale) and the learners that take it: a learner with
 ``obs_scale`` is, bit for bit, the same learner without it on an environment (and demonstrations)
 whose observations arrive scaled, while a guide's knowledge module goes on seeing raw observations."""
 
@@ -12,10 +12,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from baselines.bc import BCConfig, train_bc
-from baselines.dqfd import DQfD, DQfDConfig
-from baselines.obs_scale import ObsScale
-from baselines.ppo import PPO, PPOConfig
+from rlbnk_baselines.bc import BCConfig, train_bc
+from rlbnk_baselines.dqfd import DQfD, DQfDConfig
+from rlbnk_baselines.obs_scale import ObsScale
+from rlbnk_baselines.ppo import PPO, PPOConfig
 from rlbnk.abstraction import Abstraction
 from rlbnk.knowledge import KnowledgeModule
 from rlbnk.policies import ConcatPolicy, SwitchPolicy
@@ -40,7 +40,7 @@ class PreScaled(gym.ObservationWrapper):
 
 
 class PreScaledVector:
-    """A vector environment (baselines.vector_env protocol) whose observations arrive scaled; ``raw``
+    """A vector environment (rlbnk_baselines.vector_env protocol) whose observations arrive scaled; ``raw``
     is the unscaled array it returned last."""
 
     def __init__(self, venv, scale: ObsScale):

@@ -6,7 +6,23 @@ from suites.pages import PageError, _with_block, stale_pages
 
 
 def test_every_generated_page_is_up_to_date():
-    assert stale_pages() == [], "run `python -m suites docs` and commit what it writes"
+    from suites.cli import build_parser
+
+    assert stale_pages(build_parser()) == [], "run `python -m suites docs` and commit what it writes"
+
+
+def test_the_package_carries_the_published_measurements():
+    """An installed copy estimates and validates from the published runs (suites/measured/)."""
+    from suites.analysis.claims.suite_data import published_tables
+    from suites.execution import rates
+    from suites.locations import checkout_published
+
+    measured = rates.measured_timings()
+    assert set(measured["run"]) == {p.parent.name for p in checkout_published().glob("*/timings.csv")}
+    assert len(measured) == len(rates.published_timings(checkout_published()))
+    tables = published_tables()
+    assert tables and all(name.split(" (")[0] in ("normal", "sparse_reward", "generalization", "noise", "other settings")
+                          for name in tables)
 
 
 def test_the_cli_page_has_every_command_and_option():

@@ -16,7 +16,7 @@ import pytest
 from test_cli import cli
 from test_cluster import cluster  # noqa: F401  (the fixture: a local Ray head with token authentication)
 
-from baselines.records import EpisodeRecord
+from rlbnk_baselines.records import EpisodeRecord
 from suites.definition import protocol
 from suites.definition.registry import DefinitionError, extended, load_tasks, suite_named
 from suites.envs.vector import VectorCartPole
@@ -33,7 +33,7 @@ EXAMPLE = ROOT / "examples" / "my_method" / "kickstart.toml"
 # A plug-in package of the test's own: a learner that acts at random and yields whatever BAD says.
 PACKAGE = '''
 import numpy as np
-from baselines.records import EpisodeRecord
+from rlbnk_baselines.records import EpisodeRecord
 
 BAD = {}  # episode -> the record to yield instead (set by the test through params)
 
@@ -148,9 +148,9 @@ def test_on_a_cluster_the_plugins_package_is_shipped_with_the_suites(tmp_path):
     with extended(suite.definitions):
         methods = [t.method for t in plan(suite).trials]
     modules = cluster_runtime_env(methods)["py_modules"]
-    assert [m.name for m in modules] == ["rlbnk", "baselines", "suites", "kickstart_reinforce"]
+    assert [m.name for m in modules] == ["rlbnk", "rlbnk_baselines", "suites", "kickstart_reinforce"]
     assert modules[-1] == EXAMPLE.parent / "kickstart_reinforce" and (modules[-1] / "__init__.py").exists()
-    assert [m.name for m in cluster_runtime_env([])["py_modules"]] == ["rlbnk", "baselines", "suites"]
+    assert [m.name for m in cluster_runtime_env([])["py_modules"]] == ["rlbnk", "rlbnk_baselines", "suites"]
 
 
 def good(episode, steps, length=5, **changes):
@@ -171,7 +171,7 @@ def good(episode, steps, length=5, **changes):
     ([good(1, 5, wall_time=-1.0)], "wall_time must be a finite number of seconds >= 0"),
     ([good(1, 5, reward=1.0)], "unknown field 'reward'"),
     ([{"episode": 1, "env_steps": 5, "length": 5, "true_return": 5.0}], "missing field 'agent_return'"),
-    ([(1, 5, 5, 5.0, 5.0, 0.0, 0.1)], "got tuple; allowed: baselines.records.EpisodeRecord or a dict"),
+    ([(1, 5, 5, 5.0, 5.0, 0.0, 0.1)], "got tuple; allowed: rlbnk_baselines.records.EpisodeRecord or a dict"),
     ([good(1, 5), good(2, 10)], "learn() stopped after 2 of 3 episodes"),
     ([good(1, 5), good(2, 10), good(3, 15), good(4, 20)], "learn() yielded more than the 3 episodes asked for"),
 ])

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.ppo import PPO, ActorCritic, PPOConfig, Rollout, discounted_returns
+from rlbnk_baselines.ppo import PPO, ActorCritic, PPOConfig, Rollout, discounted_returns
 from rlbnk.abstraction import Abstraction
 from rlbnk.knowledge import KnowledgeModule
 from rlbnk.policies import ConcatPolicy, SwitchPolicy
@@ -251,7 +251,7 @@ def test_a_stored_knowledge_steps_ratio_is_pi_over_q_or_over_e_to_the_q_as_the_a
     clipped loss sees is pi / Q = 0.667 with log Q stored, and pi / e^Q = 0.244 with Q stored raw, as
     in the authors' script; there (ratio < 1 - eps) the clipped loss has a gradient only where the
     advantage is positive."""
-    from baselines.ppo import old_log_prob
+    from rlbnk_baselines.ppo import old_log_prob
 
     logp = np.log(np.array([0.6, 0.3], dtype=np.float32))
     guide = np.array([0.9, np.nan])

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from suites.publish import PUBLISHED
+from suites.locations import checkout_published
+
+PUBLISHED = checkout_published()  # the repository's (tests run from a checkout)
 
 RUNS = sorted(p for p in PUBLISHED.glob("*/records.parquet"))
 
@@ -76,11 +78,11 @@ def test_paths_of_the_machine_are_cut_to_what_a_reader_can_use(tmp_path):
 
 
 def test_the_readme_block_is_the_main_published_runs_headline():
-    from suites.pages import ROOT
+    from suites.locations import checkout
     from suites.pages.results import published_runs
 
     main = [p for p in published_runs(PUBLISHED) if (p / "report" / "headline.md").exists()]
-    readme = (ROOT / "README.md").read_text()
+    readme = (checkout() / "README.md").read_text()
     block = readme.split("<!-- generated: results -->\n", 1)[1].split("<!-- end generated: results -->", 1)[0]
     headline = (main[0] / "report" / "headline.md").read_text()
     assert main and block.startswith(headline)
@@ -88,10 +90,16 @@ def test_the_readme_block_is_the_main_published_runs_headline():
     assert f"The main result, `results/published/{main[0].name}`" in rest and "among the registry's claims" in rest
 
 
-WHOLE = [r for r in RUNS if json.loads((r.parent / "manifest.json").read_text()).get("status") != "partial"]
+def _manifest(records):
+    return json.loads((records.parent / "manifest.json").read_text())
 
 
-@pytest.mark.parametrize("records", WHOLE, ids=lambda p: p.parent.name)  # a --partial run is not a finished one
+# a --partial run is not a finished one, and an adaptive run's rounds are several plans (`calibrate --check`
+# says so in one line)
+WHOLE = [r for r in RUNS if _manifest(r).get("status") != "partial" and not (_manifest(r).get("plan") or {}).get("adaptive")]
+
+
+@pytest.mark.parametrize("records", WHOLE, ids=lambda p: p.parent.name)
 def test_calibrate_check_reads_a_published_runs_block_clocks(records):
     """Its records carry no wall_time: `calibrate --check` takes the clocks from its timings.csv."""
     import pandas as pd

@@ -49,6 +49,7 @@ def test_a_raised_cap_spends_only_the_alpha_left(rule):
     assert share[:3] == pytest.approx(increments(ALPHA, old, rule)) and share[3:] == [0.0, 0.0, 0.0]
 
 
+@pytest.mark.slow  # a simulation of hundreds of adaptive runs
 @pytest.mark.parametrize("dist,rule", [("normal", "pocock"), ("capped", "pocock"), ("capped", "obrien-fleming"),
                                        ("t3", "pocock")])
 def test_family_wise_false_rates_on_every_boundary(dist, rule):
@@ -59,6 +60,7 @@ def test_family_wise_false_rates_on_every_boundary(dist, rule):
     assert rates["reproduced"].value <= ALPHA and rates["not reproduced"].value <= ALPHA
 
 
+@pytest.mark.slow  # a simulation of hundreds of adaptive runs
 def test_capped_arms_identical():
     verdicts, _ = S.run(S.arms_of("capped", "identical"), S.FAMILY, REPLICATIONS, seed=2, cap=S.CAP)
     rates = S.family_rates(verdicts, S.FAMILY, "identical")
@@ -66,12 +68,14 @@ def test_capped_arms_identical():
     assert rates["reproduced"].value <= ALPHA and rates["not reproduced"].value <= ALPHA
 
 
+@pytest.mark.slow  # a simulation of hundreds of adaptive runs
 def test_near_the_cap_an_improvement_that_matters_is_not_refuted():
     rates = S.near_cap(REPLICATIONS, "pocock", seed=3)
     print({k: str(v) for k, v in rates.items()})
     assert rates["not reproduced"].value <= ALPHA
 
 
+@pytest.mark.slow  # a simulation of hundreds of adaptive runs
 def test_looking_every_round_at_full_alpha_would_inflate_the_error():
     """Why spending is needed: the same looks, each at the full alpha (no spending)."""
     claims = [S._claim(f"superiority-{i}", settings=(f"s{i}",)) for i in range(4)]
@@ -90,6 +94,7 @@ def test_looking_every_round_at_full_alpha_would_inflate_the_error():
     assert false / reps > ALPHA
 
 
+@pytest.mark.slow  # a simulation of hundreds of adaptive runs
 def test_power_grows_with_the_effect_and_early_stopping_saves_seeds():
     one, seeds = S.run(S.arms_of("normal", "for"), S.FAMILY, 100, seed=5)
     power = (one == "reproduced").mean(axis=0)

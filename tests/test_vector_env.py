@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from baselines.vector_env import EnvList, as_vector
+from rlbnk_baselines.vector_env import EnvList, as_vector
 from suites.definition.registry import load_tasks
 from suites.envs import make_env
 from suites.envs.cartpole import make_cartpole

@@ -1,5 +1,5 @@
 """The regression gate's judgement: a run of the gate suite (``suites/config/gate.toml``: CartPole, a
-few seeds, a small budget) compared with the committed reference ``results/reference/gate.csv``,
+few seeds, a small budget) compared with the committed reference ``suites/config/gate/gate.csv``,
 per method:
    - non-inferiority of jump-start and final return: the gate fails when the one-sided 95% Welch
      upper bound of (new - reference) lies below -margin * |reference mean| (the method is
@@ -34,12 +34,13 @@ from scipy import stats
 
 from suites.analysis.metrics import per_seed_metrics
 from suites.definition.registry import CONFIG_DIR, load_suite, load_tasks
+from suites.locations import GATE_REFERENCE_DIR
 from suites.store.machines import identity_key, run_identity
 from suites.store.phases import checkpoint_rows, training_rows
 from suites.store.runs import read_manifest, read_records, trial_id, trial_info
 
 GATE_FILE = CONFIG_DIR / "gate.toml"
-REFERENCE_DIR = Path(__file__).resolve().parent.parent.parent / "results" / "reference"
+REFERENCE_DIR = GATE_REFERENCE_DIR  # package data: an installed copy gates against it too
 METRICS = ("jump_start", "final")
 MARGIN = 0.10  # non-inferiority margin, relative to the reference mean
 THROUGHPUT_FLOOR = 0.5  # new median relative speed must be >= this share of the reference's

@@ -274,6 +274,14 @@ def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
     return markdown_table(["method", *(f"Phi = {p:.2f}" for p in setting["noise"])], rows)
 
 
+def _wall(seconds) -> str:
+    """A run's wall time as h:mm:ss (its manifest keeps the float seconds)."""
+    if not isinstance(seconds, (int, float)):
+        return "unknown"
+    minutes, secs = divmod(round(seconds), 60)
+    return f"{minutes // 60}:{minutes % 60:02d}:{secs:02d}"
+
+
 def make_report(run_dir: Path, log=print) -> Path:
     run_dir = Path(run_dir)
     records = read_records(run_dir)
@@ -292,7 +300,7 @@ def make_report(run_dir: Path, log=print) -> Path:
         "",
         f"Seeds: {manifest.get('seeds')}. Code: commit {manifest.get('git', {}).get('commit')}"
         + (" (uncommitted changes)" if manifest.get("git", {}).get("dirty") else "")
-        + f". Run status: {manifest.get('status')}; wall time {manifest.get('wall_time_s')} s on "
+        + f". Run status: {manifest.get('status')}; wall time {_wall(manifest.get('wall_time_s'))} on "
         f"{manifest.get('machine', {}).get('cpus')} CPUs.",
         "",
         f"Curves are {SMOOTH}-episode moving averages of the true return; jump-start = mean of the first "

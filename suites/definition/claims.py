@@ -13,8 +13,9 @@ from functools import cached_property
 from pathlib import Path
 
 from suites.definition.schema import DefinitionError, Place, read_fields, read_file, rule
+from suites.locations import CONFIG_DIR
 
-CLAIMS_PATH = Path(__file__).resolve().parent.parent / "config" / "claims.toml"
+CLAIMS_PATH = CONFIG_DIR / "claims.toml"
 
 KINDS = ("compare", "level", "slope", "slope_difference", "spread")
 HYPOTHESES = ("superiority", "noninferiority", "equivalence")

@@ -15,9 +15,9 @@ The protocol (README "Your own method"; ``examples/my_method`` is a complete one
   physics, the sparse-reward wrapper when the setting has one). Call ``env.reset()`` without a
   seed: the first reset is seeded with the trial seed, as the built-in learners' are, and later
   ones continue the environment's random stream. ``info.get("true_reward", reward)``
-  (:func:`baselines.records.true_reward`) is the task's own reward under sparse reward. It yields
+  (:func:`rlbnk_baselines.records.true_reward`) is the task's own reward under sparse reward. It yields
   one record per finished episode, exactly ``episodes`` of them: a
-  :class:`baselines.records.EpisodeRecord`, or a dict of its fields (``knowledge_share`` may be left
+  :class:`rlbnk_baselines.records.EpisodeRecord`, or a dict of its fields (``knowledge_share`` may be left
   out: 0.0, the knowledge module decided no step; ``wall_time`` too: the suite's clock). The suite
   checks them: episodes 1..N in order, ``env_steps`` counting at least each episode's ``length``,
   finite returns, ``knowledge_share`` in [0, 1] or NaN.

@@ -2,7 +2,7 @@
 
 - ``suites/config/tasks.toml``: environments, the paper's features, NIW grids, experts.
 - ``suites/config/methods.toml``: methods (learner, guide, options); a learner's hyperparameters
-  are its config dataclass's defaults (``baselines.ppo.PPOConfig``...), overridden per task in
+  are its config dataclass's defaults (``rlbnk_baselines.ppo.PPOConfig``...), overridden per task in
   ``suites/config/hyperparams/<learner>.toml`` and per method in its ``params``.
 - ``suites/defs/<suite>.toml``: a suite = settings x methods x seeds, with budgets.
 
@@ -34,23 +34,21 @@ from typing import Any
 
 from suites.definition import plugins
 from suites.definition.schema import DefinitionError, Place, check_value, read_fields, read_file, rule, table_of
+from suites.locations import CONFIG_DIR, DEFS_DIR  # noqa: F401 (re-exported: the registry's files)
 
 __all__ = ["DefinitionError", "Task", "Method", "Setting", "Suite", "load_tasks", "load_methods", "load_suite",
            "list_suites", "load_hyperparams", "config_class", "noise_setting_name", "noise_names", "suite_named",
            "is_suite_path", "read_definitions", "extended", "definitions_digest", "MAX_SEEDS", "MAX_EPISODES",
            "MAX_TRIALS"]
 
-PACKAGE = Path(__file__).resolve().parent.parent
-DEFS_DIR = PACKAGE / "defs"
-CONFIG_DIR = PACKAGE / "config"
 USER_FILES = ("tasks", "methods")  # <kind>.toml next to a suite file: the user's tasks and methods
 
 # learner -> the config dataclass its `params` are checked against ("module:Class")
 LEARNER_CONFIGS = {
-    "ppo": "baselines.configs:PPOConfig",
-    "ppo_finetune": "baselines.configs:PPOConfig",
-    "dqfd": "baselines.configs:DQfDConfig",
-    "bc": "baselines.configs:BCConfig",
+    "ppo": "rlbnk_baselines.configs:PPOConfig",
+    "ppo_finetune": "rlbnk_baselines.configs:PPOConfig",
+    "dqfd": "rlbnk_baselines.configs:DQfDConfig",
+    "bc": "rlbnk_baselines.configs:BCConfig",
     "expert": None,
     "knowledge": None,
 }
@@ -296,7 +294,7 @@ class Method:
 
 
 def config_class(learner: str):
-    """The config dataclass of a learner (baselines.configs: no torch, no learner code)."""
+    """The config dataclass of a learner (rlbnk_baselines.configs: no torch, no learner code)."""
     module, name = LEARNER_CONFIGS[learner].split(":")
     return getattr(importlib.import_module(module), name)
 

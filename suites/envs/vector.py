@@ -1,4 +1,4 @@
-"""Vector environments for seed-batched training (the protocol: ``baselines.vector_env``).
+"""Vector environments for seed-batched training (the protocol: ``rlbnk_baselines.vector_env``).
 
 :class:`VectorCartPole` is gymnasium's CartPole-v1 step (equations, thresholds, Euler integration,
 float64 state, float32 observations, reward 1 per step, ``TimeLimit`` truncation) written over
@@ -8,7 +8,7 @@ array (gymnasium's own vector CartPole draws every row from one generator). It t
 physics setter as the single environment (``suites.envs.cartpole.set_physics``).
 
 :class:`VectorSparseReward` is ``suites.envs.wrappers.SparseReward`` per row. The PLE games step in
-Python anyway, so they run as a ``baselines.vector_env.EnvList`` (measured in benchmarks/).
+Python anyway, so they run as a ``rlbnk_baselines.vector_env.EnvList`` (measured in benchmarks/).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 from gymnasium.utils import seeding
 
-from baselines.vector_env import EnvList
+from rlbnk_baselines.vector_env import EnvList
 from suites.envs.cartpole import set_physics
 
 

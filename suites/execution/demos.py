@@ -108,7 +108,7 @@ def collect_training(env: gym.Env, n_obs: int, n_actions: int, ppo_config, n_pai
                      meta: dict) -> Demonstrations:
     """The last ``n_pairs`` transitions of the suite's PPO training ``episodes`` episodes in ``env`` (seed
     ``TRAINING_SEED_OFFSET + seed``): consecutive steps, the first episode possibly begun before them."""
-    from baselines.ppo import PPO
+    from rlbnk_baselines.ppo import PPO
 
     recorder = _Recorder(env, n_pairs)
     agent = PPO(n_obs, n_actions, ppo_config, seeds=[TRAINING_SEED_OFFSET + seed])

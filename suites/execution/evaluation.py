@@ -22,7 +22,7 @@ from suites.envs.wrappers import uniform_noise
 
 def greedy_episodes(decide_batch: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], venv,
                     seeds: Sequence[int]) -> dict[str, np.ndarray]:
-    """One episode per row of ``venv`` (the ``baselines.vector_env`` protocol), row i reset with
+    """One episode per row of ``venv`` (the ``rlbnk_baselines.vector_env`` protocol), row i reset with
     ``seeds[i]``; ``decide_batch`` maps obs (N, d) to (actions, where the knowledge module chose them).
 
     Returns per row: ``length``, ``true_return``, ``agent_return`` (the reward the wrapped env gives,

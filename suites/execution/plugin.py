@@ -18,7 +18,7 @@ from typing import Iterable, Iterator
 import gymnasium as gym
 import numpy as np
 
-from baselines.records import EpisodeRecord
+from rlbnk_baselines.records import EpisodeRecord
 from suites.definition import plugins
 from suites.envs import make_env
 from suites.envs.wrappers import SparseReward, sparsify
@@ -75,7 +75,7 @@ def as_record(item, number: int, previous_steps: int, clock: float, learner: str
                  f" (fields: {', '.join(RECORD_FIELDS)})")
         values = {"knowledge_share": 0.0, "wall_time": clock, **item}
     else:
-        fail(f"got {type(item).__name__}; allowed: baselines.records.EpisodeRecord or a dict of its fields")
+        fail(f"got {type(item).__name__}; allowed: rlbnk_baselines.records.EpisodeRecord or a dict of its fields")
     for key in ("episode", "env_steps", "length"):
         if isinstance(values[key], bool) or not isinstance(values[key], numbers.Integral):
             fail(f"{key} must be an integer, got {values[key]!r}")

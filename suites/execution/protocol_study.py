@@ -30,13 +30,14 @@ import pandas as pd
 from rlbnk.abstraction import niw_search
 from suites.definition.registry import load_tasks
 from suites.execution.artifacts import DEMO_SEED, _features, collect_demos, demo_expectation
+from suites.locations import PUBLISHED
 from suites.store.runs import atomic_write_bytes
 
 TASKS = ("cartpole", "catcher", "flappybird")
 # (protocol, expert epsilon); each at the task's pairs and at PAIRS_FACTOR times them
 PROTOCOLS = (("greedy", 0.0), ("greedy", 0.2), ("sampled", 0.0), ("short", 0.0), ("training", 0.0))
 PAIRS_FACTOR = 9
-OUT = Path(__file__).resolve().parents[2] / "results" / "published" / "demo-protocols"
+OUT = PUBLISHED / "demo-protocols"
 
 
 def niw_rows(task, protocol: str, epsilon: float, n_pairs: int, seed: int = DEMO_SEED) -> list[dict]:

@@ -18,10 +18,11 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
+from suites.locations import checkout, package_path
 from suites.store.machines import TORCH_KERNELS, identity_key  # noqa: F401 (re-exported beside cpu_identity)
 
-ROOT = Path(__file__).resolve().parent.parent.parent  # the checkout
-LOCK_PATH = ROOT / "requirements.lock"
+ROOT = checkout()  # None for an installed copy: no lock beside it, no git
+LOCK_PATH = (ROOT or package_path()) / "requirements.lock"
 PROJECT = "rlbnk-suite"
 NOT_LOCKED = {"pip", PROJECT}  # the installer itself and this checkout
 PACKAGES = ["numpy", "scipy", "torch", "numba", "llvmlite", "gymnasium", "pgmpy", "pandas", "pyarrow", "ray", "matplotlib",
@@ -181,6 +182,8 @@ def environment_info() -> dict:
 
 
 def git_info() -> dict:
+    if ROOT is None:
+        return {"commit": None, "dirty": None}
     try:
         head = subprocess.run(["git", "rev-parse", "--verify", "-q", "HEAD"], cwd=ROOT, capture_output=True,
                               text=True, timeout=5)

@@ -8,7 +8,8 @@ Where they come from, first found first (:func:`current`):
    block (DQfD's replay fills, episodes lengthen), so where a published run was made on the same
    CPU model its in-run speed at its S scales the calibrated curve.
 2. A published run, ``results/published/*/timings.csv`` (:func:`block_timings` of a finished run):
-   each block's env steps, clock and seeds, and the run's wall time.
+   each block's env steps, clock and seeds, and the run's wall time; the package carries their
+   concatenation (``suites/measured/timings.csv``, :func:`measured_timings`).
 3. Neither: ``suites/config/costs.toml``, rates measured on another machine type, and the estimate
    says it is uncalibrated.
 
@@ -31,6 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from suites.definition.registry import CONFIG_DIR
+from suites.locations import CACHE, MEASURED_TIMINGS
 from suites.store import phases
 from suites.store.machines import run_cpus  # noqa: F401 (re-exported: a finished run's CPUs)
 from suites.store.runs import read_manifest, read_records
@@ -39,8 +41,7 @@ if TYPE_CHECKING:  # annotations only: pandas is imported where frames are made
     import pandas as pd
 
 COSTS_FILE = CONFIG_DIR / "costs.toml"
-PUBLISHED = Path(__file__).resolve().parents[2] / "results" / "published"
-CACHE_FILE = "rates.json"  # in the cache folder (runner.DEFAULT_CACHE, or --cache-dir)
+CACHE_FILE = "rates.json"  # in the cache folder (locations.CACHE, or --cache-dir)
 TIMINGS_FILE = "timings.csv"
 FORMAT = 1  # of rates.json: bumped when its fields change, so an old file is not misread
 
@@ -216,9 +217,20 @@ def fallback_lengths() -> dict[tuple[str, str], float]:
     return {(task, method): float(v) for task, row in fallback_table()["lengths"].items() for method, v in row.items()}
 
 
-def published_timings(root: Path = PUBLISHED) -> pd.DataFrame:
-    """Every published run's ``timings.csv``, with its run's name; a file from before the CPU identity
-    was recorded gets its run's (``provenance.run_identity``: the parts its manifest has)."""
+def measured_timings() -> pd.DataFrame:
+    """The package's copy of :func:`published_timings` (``suites docs`` writes it), so an installed
+    copy estimates from the published runs as a checkout does."""
+    import pandas as pd
+
+    if not MEASURED_TIMINGS.exists():
+        return pd.DataFrame(columns=[*TIMING_COLUMNS, "run"])
+    return pd.read_csv(MEASURED_TIMINGS)
+
+
+def published_timings(root: Path) -> pd.DataFrame:
+    """Every published run's ``timings.csv`` under ``root``, with its run's name; a file from before
+    the CPU identity was recorded gets its run's (``provenance.run_identity``: the parts its manifest
+    has)."""
     import pandas as pd
 
     from suites.store.machines import identity_key, run_identity
@@ -312,12 +324,10 @@ def write_cache(cache_dir: Path, data: dict) -> Path:
 
 
 def default_cache() -> Path:
-    from suites.execution.runner import DEFAULT_CACHE  # lazily: the runner imports the estimate
-
-    return DEFAULT_CACHE
+    return CACHE
 
 
-def load(cache_dir: Path | None = None, published: Path = PUBLISHED, cpu: str | None = None) -> Rates:
+def load(cache_dir: Path | None = None, published: Path | None = None, cpu: str | None = None) -> Rates:
     """The rates the estimate uses now (see the module's docstring for the order). ``cpu``: this
     machine's identity (``provenance.identity_key``); only a cache and published runs of the same
     identity count as this machine's. Another CPU's rates, even under the same model name, are used
@@ -328,7 +338,7 @@ def load(cache_dir: Path | None = None, published: Path = PUBLISHED, cpu: str | 
     cache = read_cache(cache_dir if cache_dir is not None else default_cache())
     if cache is not None and cache.get("cpu") != here:
         cache = None  # a shared cache folder calibrated on another CPU
-    timings = published_timings(published)
+    timings = published_timings(published) if published is not None else measured_timings()
     same = timings[timings["cpu"] == here]
     table = _table_points()
     table_fit = {k: float(v) for k, v in fallback_table().get("fit", {}).items()}

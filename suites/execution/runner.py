@@ -29,11 +29,12 @@ from suites.execution.artifacts import DEMO_SEED, build_demos, build_knowledge, 
 from suites.execution.cost import estimate_seconds
 from suites.execution.manifest import Manifest
 from suites.execution.trial import block_id, make_spec, pretrained_name, run_trial
+from suites.locations import CACHE, RUNS
 from suites.store import runs
 from suites.store.runs import trial_id
 
-DEFAULT_ROOT = Path("results") / "runs"
-DEFAULT_CACHE = Path("results") / "cache"  # artifacts reused across runs (PPO-finetune's pre-training)
+DEFAULT_ROOT = RUNS
+DEFAULT_CACHE = CACHE  # artifacts reused across runs (PPO-finetune's pre-training)
 MAX_BLOCK = 10  # seeds per block by default: throughput per core grows little beyond (benchmarks/)
 # A smoke run (`--smoke`) caps what its trials spend outside the episodes (every code path still
 # runs): DQfD's pre-training (default 2000 updates) and BC's fit (up to 300 epochs; 20-30 s a seed
@@ -396,11 +397,11 @@ def _trainable(config: dict, shipment: dict) -> None:
 def cluster_runtime_env(methods=()) -> dict:
     """What a cluster's workers are sent: this checkout's three packages and the top-level package of
     every plug-in learner among ``methods``, as ``py_modules``, so the nodes need only the dependencies."""
-    import baselines
+    import rlbnk_baselines
     import rlbnk
     import suites
 
-    modules = [Path(m.__file__).parent for m in (rlbnk, baselines, suites)]
+    modules = [Path(m.__file__).parent for m in (rlbnk, rlbnk_baselines, suites)]
     for learner in dict.fromkeys(m.learner for m in methods if m.is_plugin):
         path = plugins.package_path(learner)
         if path not in modules:
@@ -447,7 +448,7 @@ def compile_dqfd(specs: list[dict], log=print) -> None:
     nodes compile their own: the package reaches them at another path.)"""
     if not any(s["method"]["learner"] == "dqfd" and s["params"].get("backend", "numba") == "numba" for s in specs):
         return
-    from baselines.dqfd_numba import warm_up
+    from rlbnk_baselines.dqfd_numba import warm_up
 
     began = time.perf_counter()
     warm_up()

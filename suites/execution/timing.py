@@ -56,11 +56,11 @@ def _demos():
 
 def time_learners(_job: int = 0) -> dict:
     """One copy of every timing: {"rates": {kind: {S: env steps/s}}, "fit": {"bc": s per pair and seed}}."""
-    from baselines.bc import BCConfig, train_bc
-    from baselines.dqfd import DQfD, DQfDConfig
-    from baselines.expert import evaluate
-    from baselines.ppo import PPO, PPOConfig
-    from baselines.mlp import set_torch_threads
+    from rlbnk_baselines.bc import BCConfig, train_bc
+    from rlbnk_baselines.dqfd import DQfD, DQfDConfig
+    from rlbnk_baselines.expert import evaluate
+    from rlbnk_baselines.ppo import PPO, PPOConfig
+    from rlbnk_baselines.mlp import set_torch_threads
     from rlbnk.abstraction import Abstraction
     from rlbnk.knowledge import KnowledgeModule
     from rlbnk.policies import ConcatPolicy, SwitchPolicy

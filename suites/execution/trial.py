@@ -30,8 +30,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from baselines.expert import evaluate
-from baselines.mlp import set_torch_threads
+from rlbnk_baselines.expert import evaluate
+from rlbnk_baselines.mlp import set_torch_threads
 from rlbnk.knowledge import SeedKnowledge
 from rlbnk.policies import knowledge_actions, make_guide
 from suites.definition import protocol
@@ -122,7 +122,7 @@ def obs_scale(spec: dict, task):
     """The networks' input scaling of the setting's ``obs_norm`` (None: raw observations)."""
     if spec["setting"].get("obs_norm", "none") == "none":
         return None
-    from baselines.obs_scale import ObsScale
+    from rlbnk_baselines.obs_scale import ObsScale
 
     return ObsScale(task.obs_low, task.obs_high)
 
@@ -151,14 +151,15 @@ def _code_hash() -> str:
     that made it."""
     import hashlib
 
-    import baselines.configs
-    import baselines.mlp
-    import baselines.ppo
-    import baselines.vector_env
+    import rlbnk_baselines.configs
+    import rlbnk_baselines.mlp
+    import rlbnk_baselines.ppo
+    import rlbnk_baselines.vector_env
     import suites.envs.vector
 
     digest = hashlib.sha256()
-    for module in (baselines.ppo, baselines.configs, baselines.mlp, baselines.vector_env, suites.envs.vector):
+    for module in (rlbnk_baselines.ppo, rlbnk_baselines.configs, rlbnk_baselines.mlp, rlbnk_baselines.vector_env,
+                   suites.envs.vector):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:12]
 
@@ -189,7 +190,7 @@ def pretrained_states(spec: dict, task, made=lambda name, data: None) -> list[di
             stack.enter_context(_locked(paths[seed].with_suffix(".lock")))
         missing = [seed for seed in seeds if not paths[seed].exists()]
         if missing:
-            from baselines.ppo import PPO, PPOConfig
+            from rlbnk_baselines.ppo import PPO, PPOConfig
 
             agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), missing,
                         obs_scale=obs_scale(spec, task))
@@ -244,7 +245,7 @@ def learner_records(spec: dict, task, knowledge, made=lambda name, data: None):
     env = training_env(spec, task)
     scale = obs_scale(spec, task)
     if learner in ("ppo", "ppo_finetune"):
-        from baselines.ppo import PPO, PPOConfig  # the learners, here: the planner imports this module too
+        from rlbnk_baselines.ppo import PPO, PPOConfig  # the learners, here: the planner imports this module too
 
         agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds,
                     make_guide(spec["method"]["guide"], knowledge, spec["method"]["threshold"]),
@@ -253,7 +254,7 @@ def learner_records(spec: dict, task, knowledge, made=lambda name, data: None):
             agent.load_state_dict(pretrained_states(spec, task, made))
         return "train", spec["episodes"], agent.learn(env, spec["episodes"]), agent.policy
     if learner == "dqfd":
-        from baselines.dqfd import DQfD
+        from rlbnk_baselines.dqfd import DQfD
 
         if len({artifact_path(spec, seed, "demos") for seed in seeds}) != 1:
             raise ValueError("a DQfD block replays one demonstration set: seeds with their own run one per block")
@@ -267,7 +268,7 @@ def learner_records(spec: dict, task, knowledge, made=lambda name, data: None):
     eval_seeds = [EVAL_SEED_OFFSET + seed for seed in seeds]
     episodes = method["eval_episodes"]
     if learner == "bc":
-        from baselines.bc import stacked_act, train_bc
+        from rlbnk_baselines.bc import stacked_act, train_bc
 
         policies = [train_bc(demo_files.load(artifact_path(spec, seed, "demos")), task.n_actions,
                              config_class("bc")(**spec["params"]), seed, obs_scale=scale)

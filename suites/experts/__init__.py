@@ -18,10 +18,11 @@ from typing import Callable
 
 import numpy as np
 
-from baselines.mlp import NumpyMLP
+from rlbnk_baselines.mlp import NumpyMLP
 from suites.experts.ple import catcher_controller, flappybird_controller
+from suites.locations import EXPERTS_DIR
 
-HERE = Path(__file__).parent
+HERE = EXPERTS_DIR
 Policy = Callable[[np.ndarray], int]
 
 

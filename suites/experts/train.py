@@ -22,8 +22,8 @@ import re
 
 import numpy as np
 
-from baselines.expert import evaluate
-from baselines.ppo import PPO, PPOConfig
+from rlbnk_baselines.expert import evaluate
+from rlbnk_baselines.ppo import PPO, PPOConfig
 from suites.envs.cartpole import make_cartpole
 from suites.experts import CONTROLLERS, save_trained, weights_path
 
@@ -102,7 +102,7 @@ def _train_to_time_limit(seed: int, name: str, max_episodes: int, log) -> dict:
 
 def _save(agent: PPO, name: str, seed: int, record, final: np.ndarray, extra: dict):
     """Write ``cartpole-<name>.npz``: the actor, and what made it (``extra``: the band's fields)."""
-    meta = {"trained_by": "baselines.ppo (paper settings)", "seed": seed, **extra,
+    meta = {"trained_by": "rlbnk_baselines.ppo (paper settings)", "seed": seed, **extra,
             "train_episodes": record.episode, "train_env_steps": record.env_steps, "eval_episodes": 100,
             "eval_return_mean": float(final.mean()), "eval_return_min": float(final.min())}
     path = weights_path("cartpole", name)

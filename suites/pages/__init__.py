@@ -8,34 +8,45 @@ lines are prose and are left alone.
 
 from __future__ import annotations
 
+import argparse
 import re
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent.parent  # the checkout
-PUBLISHED = ROOT / "results" / "published"
+from suites.locations import MEASURED_DIR, checkout
 
 
 class PageError(Exception):
-    """A written page lost the markers of its generated block."""
+    """A written page lost the markers of its generated block, or there is no checkout to write to."""
 
 
-def _cli() -> str:
-    from suites.cli import build_parser
+def _root() -> Path:
+    root = checkout()
+    if root is None:
+        raise PageError("the generated pages are a checkout's docs/ and README: run `suites docs` in a git "
+                        "checkout of the suite (an installed copy has none)")
+    return root
+
+
+def _published() -> Path:
+    return _root() / "results" / "published"
+
+
+def _cli(parser: argparse.ArgumentParser) -> str:
     from suites.pages.cli_reference import cli_page
 
-    return cli_page(build_parser())
+    return cli_page(parser)
 
 
 def _results() -> str:
     from suites.pages.results import results_page
 
-    return results_page(PUBLISHED, ROOT)
+    return results_page(_published(), _root())
 
 
 def _conditions() -> str:
     from suites.pages.conditions import conditions_page
 
-    return conditions_page(PUBLISHED, ROOT)
+    return conditions_page(_published(), _root())
 
 
 def _catalogue() -> str:
@@ -48,19 +59,19 @@ def _catalogue() -> str:
 def _rates() -> str:
     from suites.pages.results import rates_block
 
-    return rates_block(PUBLISHED)
+    return rates_block(_published())
 
 
 def _protocols() -> str:
     from suites.pages.results import protocols_block
 
-    return protocols_block(PUBLISHED)
+    return protocols_block(_published())
 
 
 def _headline() -> str:
     from suites.pages.results import headline_block
 
-    return headline_block(PUBLISHED)
+    return headline_block(_published())
 
 
 PAGES = {"docs/cli.md": _cli, "docs/results.md": _results, "docs/conditions.md": _conditions}  # whole files
@@ -76,28 +87,47 @@ def _with_block(text: str, name: str, body: str, page: str) -> str:
     return pattern.sub(lambda _: f"{begin}\n{body}{end}", text, count=1)
 
 
-def rendered(root: Path = ROOT) -> dict[str, str]:
-    """What every generated page should hold today: {path relative to the checkout: text}."""
-    out = {page: make() for page, make in PAGES.items()}
+def rendered(parser: argparse.ArgumentParser, root: Path | None = None) -> dict[str, str]:
+    """What every generated page should hold today: {path relative to the checkout: text}; ``parser``:
+    the command line's (``suites.cli.build_parser()``), for docs/cli.md. The package's measured data
+    (:mod:`suites.pages.measured`) counts as pages too: it is written from the same published runs."""
+    from suites.pages.measured import measured_files
+
+    root = root or _root()
+    out = {page: (make(parser) if make is _cli else make()) for page, make in PAGES.items()}
     for (page, name), make in BLOCKS.items():
         text = out.get(page) or (root / page).read_text()
         out[page] = _with_block(text, name, make(), page)
+    here = MEASURED_DIR.relative_to(root) if MEASURED_DIR.is_relative_to(root) else MEASURED_DIR
+    out.update({str(here / name): text for name, text in measured_files(_published()).items()})
     return out
 
 
-def stale_pages(root: Path = ROOT) -> list[str]:
-    """The generated pages whose files differ from :func:`rendered`."""
-    return [page for page, text in rendered(root).items()
-            if not (root / page).exists() or (root / page).read_text() != text]
+def stale_pages(parser: argparse.ArgumentParser, root: Path | None = None) -> list[str]:
+    """The generated pages whose files differ from :func:`rendered`, and package data files no longer generated."""
+    root = root or _root()
+    pages = rendered(parser, root)
+    stale = [page for page, text in pages.items() if not (root / page).exists() or (root / page).read_text() != text]
+    return stale + [str(p.relative_to(root)) for p in _measured_leftovers(root, pages)]
 
 
-def write_pages(root: Path = ROOT) -> list[str]:
-    """Write the pages that changed; returns them."""
+def write_pages(parser: argparse.ArgumentParser, root: Path | None = None) -> list[str]:
+    """Write the pages that changed (and remove measured files no published run gives now); returns them."""
+    root = root or _root()
+    pages = rendered(parser, root)
     changed = []
-    for page, text in rendered(root).items():
+    for page, text in pages.items():
         path = root / page
         if not path.exists() or path.read_text() != text:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
             changed.append(page)
+    for path in _measured_leftovers(root, pages):
+        path.unlink()
+        changed.append(str(path.relative_to(root)))
     return changed
+
+
+def _measured_leftovers(root: Path, pages: dict[str, str]) -> list[Path]:
+    return sorted(p for p in MEASURED_DIR.rglob("*") if p.is_file() and p.suffix == ".csv"
+                  and str(p.relative_to(root)) not in pages)

@@ -8,10 +8,10 @@ the knowledge module it used, referenced by file name in the run's ``artifacts/`
 copied). Weights per kind:
 
 - ``ppo`` (PPO, RLBNK-concat, RLBNK-switch, PPO-finetune): the seed's whole PPO state
-  (``baselines.ppo.PPO.state_dict``: parameters, Adam moments, return statistics), so training could
+  (``rlbnk_baselines.ppo.PPO.state_dict``: parameters, Adam moments, return statistics), so training could
   go on from it;
 - ``dqfd``: the Q-network, as one float32 vector in torch's ``parameters_to_vector`` order;
-- ``bc``: the classifier's six float64 arrays (``baselines.mlp.NumpyMLP``);
+- ``bc``: the classifier's six float64 arrays (``rlbnk_baselines.mlp.NumpyMLP``);
 - ``plugin``: the file a learner plug-in's ``save(path)`` wrote, as bytes (``plugin_file``); rebuilt
   by constructing the plug-in (the run's own tasks and methods in effect) and giving it to ``load``.
 
@@ -53,9 +53,9 @@ def _sha256(path: Path) -> str:
 def _kind_and_arrays(policy) -> tuple[str | None, dict, dict]:
     """(kind, weight arrays, shape facts) of a trained policy object, read without changing it; kind
     None for a policy of another class."""
-    from baselines.bc import BCPolicy
-    from baselines.dqfd import GreedyPolicy as DQfDGreedy
-    from baselines.ppo import GreedyPolicy as PPOGreedy
+    from rlbnk_baselines.bc import BCPolicy
+    from rlbnk_baselines.dqfd import GreedyPolicy as DQfDGreedy
+    from rlbnk_baselines.ppo import GreedyPolicy as PPOGreedy
 
     if isinstance(policy, PPOGreedy):
         agent = policy.agent
@@ -121,7 +121,7 @@ class SavedPolicy:
     """A rebuilt greedy policy and what its file says about it."""
 
     meta: dict
-    policy: object  # baselines.ppo.GreedyPolicy, baselines.dqfd.GreedyPolicy, baselines.bc.BCPolicy or a PluginPolicy
+    policy: object  # rlbnk_baselines.ppo.GreedyPolicy, rlbnk_baselines.dqfd.GreedyPolicy, rlbnk_baselines.bc.BCPolicy or a PluginPolicy
     path: Path
 
     @property
@@ -183,14 +183,14 @@ def load_policy(path: Path, run_dir: Path | None = None) -> SavedPolicy:
     path = Path(path)
     run_dir = Path(run_dir) if run_dir is not None else path.parent.parent
     meta = read_meta(path)
-    from baselines.obs_scale import ObsScale
+    from rlbnk_baselines.obs_scale import ObsScale
 
     scale = ObsScale.from_dict(meta["obs_scale"]) if meta["obs_scale"] else None
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files if k != "meta"}
     kind = meta["kind"]
     if kind == "ppo":
-        from baselines.ppo import PPO, PPOConfig
+        from rlbnk_baselines.ppo import PPO, PPOConfig
         from rlbnk.policies import make_guide
 
         agent = PPO(meta["obs_dim"], meta["n_actions"], PPOConfig(**meta["params"]), [meta["seed"]],
@@ -199,7 +199,7 @@ def load_policy(path: Path, run_dir: Path | None = None) -> SavedPolicy:
         agent.load_state_dict([{k: arrays[k][()] if arrays[k].ndim == 0 else arrays[k] for k in PPO_STATE}])
         policy = agent.policy(0)
     elif kind == "dqfd":
-        from baselines.dqfd import DQfD, DQfDConfig
+        from rlbnk_baselines.dqfd import DQfD, DQfDConfig
 
         agent = DQfD(meta["obs_dim"], meta["n_actions"], DQfDConfig(**meta["params"]), [meta["seed"]], None,
                      obs_scale=scale)
@@ -211,8 +211,8 @@ def load_policy(path: Path, run_dir: Path | None = None) -> SavedPolicy:
                                 "updates": 0, "pretrained": True}])
         policy = agent.policy(0)
     elif kind == "bc":
-        from baselines.bc import BCPolicy
-        from baselines.mlp import NumpyMLP
+        from rlbnk_baselines.bc import BCPolicy
+        from rlbnk_baselines.mlp import NumpyMLP
 
         facts = meta["bc"]
         policy = BCPolicy(net=NumpyMLP([arrays[f"w{k}"] for k in range(6)]), n_actions=meta["n_actions"],

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from baselines.records import EpisodeRecord, true_reward
+from rlbnk_baselines.records import EpisodeRecord, true_reward
 
 
 @dataclass(frozen=True)

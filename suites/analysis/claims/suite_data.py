@@ -1,7 +1,9 @@
 """The suite's own per-seed metrics for the validation: published per-seed tables, split by suite.
 
-``results/published/<run>/per_seed.csv`` is the table the claims of a published run were tested on
-(:func:`suites.analysis.per_seed.per_seed_table`, one row per setting x method x seed). The null
+``results/published/<run>/report/per_seed.csv`` is the table the claims of a published run were
+tested on (:func:`suites.analysis.per_seed.per_seed_table`, one row per setting x method x seed); the
+package carries that of each paper suite's main published run (``suites/measured/per_seed/<run>.csv``,
+written by ``suites docs``). The null
 simulation of :mod:`.simulate` resamples it suite by suite (normal, sparse_reward, ...), so each
 suite's metrics stand alone.
 """
@@ -11,10 +13,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from suites.locations import MEASURED_PER_SEED
+
 if TYPE_CHECKING:  # annotations only: pandas is imported where frames are made
     import pandas as pd
 
-PUBLISHED = Path(__file__).resolve().parents[3] / "results" / "published"
 SUITES = ("normal", "sparse_reward", "generalization", "noise")
 
 
@@ -54,9 +57,11 @@ def read_tables(paths: list[Path]) -> dict[str, pd.DataFrame]:
         missing = [c for c in ("setting", "method", "seed") if c not in table.columns]
         if missing:
             raise PerSeedError(f"{path}: not a per-seed table (no column {', '.join(missing)})")
-        out.update(_by_suite(table, Path(path).parent.name or str(path)))
+        path = Path(path)
+        source = path.stem if path.parent == MEASURED_PER_SEED else path.parent.name or str(path)
+        out.update(_by_suite(table, source))
     return out
 
 
 def published_tables() -> dict[str, pd.DataFrame]:
-    return read_tables(sorted(PUBLISHED.glob("*/per_seed.csv")))
+    return read_tables(sorted(MEASURED_PER_SEED.glob("*.csv")))

@@ -3,8 +3,8 @@ one learner trains a block of S independent seeds together.
 
 Reads top to bottom: the stacked network storage, the learner (acting, ``learn``, the update,
 persistence), one seed's greedy policy. The arithmetic of the update and of acting is a backend's
-(``DQfDConfig.backend``): ``"numba"`` (the default, :mod:`baselines.dqfd_numba`: one compiled call per
-update) or ``"numpy"`` (:mod:`baselines.dqfd_numpy`, the readable reference, no compiler). Both
+(``DQfDConfig.backend``): ``"numba"`` (the default, :mod:`rlbnk_baselines.dqfd_numba`: one compiled call per
+update) or ``"numpy"`` (:mod:`rlbnk_baselines.dqfd_numpy`, the readable reference, no compiler). Both
 compute the loss below; their records differ in the last bits (tanh, BLAS), not in what is learned.
 
 Loss, per sampled transition i with importance weight w_i (mean over the batch):
@@ -13,7 +13,7 @@ Loss, per sampled transition i with importance weight w_i (mean over the batch):
 - y_1 = r + disc1 * Q_target(s', argmax_a Q(s', a)): 1-step double-Q target (disc1 = 0 after a
   real terminal, gamma otherwise, so a time-limit truncation bootstraps from its next state).
 - y_n = R_n + n_disc * Q_target(s_n, argmax_a Q(s_n, a)): the n-step (n = 10) double-Q target over
-  the window that stops at the episode's end (see :mod:`baselines.replay`).
+  the window that stops at the episode's end (see :mod:`rlbnk_baselines.replay`).
 - J_E = max_a [Q(s,a) + l(a_E,a)] - Q(s,a_E), l = margin (0.8) for a != a_E, 0 otherwise, on
   demonstration rows only. H is the Huber loss (delta 1), as in DQN/DQfD.
 - L2: an explicit loss term lambda_l2 * (sum of squared entries of the three weight matrices,
@@ -29,13 +29,13 @@ updates (pre-training updates included). beta goes linearly from beta0 (pre-trai
 episode) to 1 at the last episode of ``learn``.
 
 Seeds. ``DQfD(..., seeds=[s_0, ..., s_{S-1}])`` is S independent runs of that algorithm: seed i has
-its own network (``torch.manual_seed(s_i)`` then :func:`baselines.mlp.mlp`, as a single run would
+its own network (``torch.manual_seed(s_i)`` then :func:`rlbnk_baselines.mlp.mlp`, as a single run would
 build it), target network, Adam moments and step count, ``np.random.default_rng(s_i)`` (the only
 source of its draws, consumed in the same order every time: per env step one row of uniforms for
 explore?, the random action and the batch's stratified replay draws, per pre-training update the
 latter), prioritized replay (the demonstrations are shared data, their priorities are the seed's),
 n-step windows, episode counter and beta. ``learn(venv, episodes)`` steps environment i for seed i
-(``venv`` is a :mod:`baselines.vector_env` object); a seed that has run its episodes stops and the
+(``venv`` is a :mod:`rlbnk_baselines.vector_env` object); a seed that has run its episodes stops and the
 others go on in a smaller stack. Every array has a leading seed axis, and each backend computes a
 seed's numbers from its own rows by operations that do not depend on the stack, so a seed gets the
 same bits whichever seeds share its block and however many are still running: tests/test_dqfd.py
@@ -44,7 +44,7 @@ numpy's and SciPy's BLAS are held to one thread (``set_blas_threads``), as torch
 
 The replay (demonstrations included) is not part of ``state_dict``, as PPO's rollout is not.
 
-``obs_scale`` (a :class:`baselines.obs_scale.ObsScale`, off by default) rescales every observation
+``obs_scale`` (a :class:`rlbnk_baselines.obs_scale.ObsScale`, off by default) rescales every observation
 before the Q-network sees it: acting, the replay (agent and demonstration transitions are stored
 scaled) and the greedy policies, which take raw observations.
 """
@@ -58,14 +58,14 @@ from typing import Iterator, Sequence
 import numpy as np
 import torch
 
-from baselines.configs import DQfDConfig  # noqa: F401 (re-exported: the learner's own config)
+from rlbnk_baselines.configs import DQfDConfig  # noqa: F401 (re-exported: the learner's own config)
 # the numpy update's pieces, re-exported: what the tests and benchmarks check against
-from baselines.dqfd_numpy import NumpyBackend, double_q_target, margin_loss, stacked_forward  # noqa: F401
-from baselines.mlp import mlp, set_torch_threads
-from baselines.obs_scale import ObsScale
-from baselines.records import EpisodeRecord
-from baselines.replay import Batch, NStepBuffer, PrioritizedReplay, demo_transitions
-from baselines.vector_env import as_vector
+from rlbnk_baselines.dqfd_numpy import NumpyBackend, double_q_target, margin_loss, stacked_forward  # noqa: F401
+from rlbnk_baselines.mlp import mlp, set_torch_threads
+from rlbnk_baselines.obs_scale import ObsScale
+from rlbnk_baselines.records import EpisodeRecord
+from rlbnk_baselines.replay import Batch, NStepBuffer, PrioritizedReplay, demo_transitions
+from rlbnk_baselines.vector_env import as_vector
 
 
 UNIFORM_CHUNK = 64  # rows of uniforms drawn per generator call (one call per seed per chunk)
@@ -176,7 +176,7 @@ _BLAS_LIMITS: list = []
 def make_backend(config: DQfDConfig, layout: Layout):
     """The update's arithmetic for ``config.backend`` (see the module docstring)."""
     if config.backend == "numba":
-        from baselines.dqfd_numba import NumbaBackend  # compiles (or loads numba's cache) on first use
+        from rlbnk_baselines.dqfd_numba import NumbaBackend  # compiles (or loads numba's cache) on first use
 
         return NumbaBackend(config, layout)
     return NumpyBackend(config, layout)

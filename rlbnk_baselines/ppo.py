@@ -13,7 +13,7 @@ The algorithm, per seed:
   advantage = normalised return - V(s) (V detached). No GAE.
 
 Seed blocks. One ``PPO`` object trains the seeds ``seeds`` together, one environment each (a vector
-environment, ``baselines.vector_env``). Every seed is the single-environment algorithm above with its
+environment, ``rlbnk_baselines.vector_env``). Every seed is the single-environment algorithm above with its
 own initial weights (``torch.manual_seed(seed)`` and PPO-PyTorch's ``nn.Linear`` initialisation), its
 own sampling stream (``np.random.default_rng(seed)``), Adam state, return statistics and episode
 budget; a seed that has run its episodes stops and the others go on. The seeds' networks are
@@ -40,7 +40,7 @@ pi(a|s) / Q), ``"raw"`` stores Q itself in the log-probability slot, as the auth
 ratio is pi / e^Q <= 1 / e^0.8 = 0.45 where the guide acts, so the clipped loss moves pi toward the
 guide's action only where the advantage is positive). See :func:`old_log_prob`.
 
-``obs_scale`` (a :class:`baselines.obs_scale.ObsScale`, off by default) rescales what the actor and
+``obs_scale`` (a :class:`rlbnk_baselines.obs_scale.ObsScale`, off by default) rescales what the actor and
 the critic see; a guide still answers on the raw observation (RLBNK-concat's input is then
 [scale(s), p(s)], RLBNK-switch advises on s), since its knowledge module was fitted on raw states.
 """
@@ -55,11 +55,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from baselines.configs import PPOConfig  # noqa: F401 (re-exported: the learner's own config)
-from baselines.mlp import NumpyMLP, keep_freed_memory, mlp, set_torch_threads
-from baselines.obs_scale import ObsScale
-from baselines.records import EpisodeRecord
-from baselines.vector_env import as_vector
+from rlbnk_baselines.configs import PPOConfig  # noqa: F401 (re-exported: the learner's own config)
+from rlbnk_baselines.mlp import NumpyMLP, keep_freed_memory, mlp, set_torch_threads
+from rlbnk_baselines.obs_scale import ObsScale
+from rlbnk_baselines.records import EpisodeRecord
+from rlbnk_baselines.vector_env import as_vector
 
 UNIFORM_CHUNK = 1024  # sampling uniforms drawn per seed at a time (the same stream as one by one)
 

@@ -1,5 +1,5 @@
 """DQfD's update in numpy: the readable reference of the learner's arithmetic, and its ``backend =
-"numpy"`` (no compiler needed; about half the speed of ``baselines.dqfd_numba``).
+"numpy"`` (no compiler needed; about half the speed of ``rlbnk_baselines.dqfd_numba``).
 
 Feature-major: activations (S, h, N), one column per state, the bias folded into each layer's matrix
 (``dqfd.Layout``), the online and target nets run on the next states in one stacked pass. Every array
@@ -10,7 +10,7 @@ product gives depends on its shape (OpenBLAS), so the products keep their shapes
 target passes on [s' | s_n] are one 128-column product each, not two of 64.
 
 tests/test_dqfd.py checks the gradient against torch autograd of the same loss and the Adam step
-against ``torch.optim.Adam``, and ``baselines.dqfd_numba`` against this module.
+against ``torch.optim.Adam``, and ``rlbnk_baselines.dqfd_numba`` against this module.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from baselines.configs import DQfDConfig
-from baselines.replay import Batch, PrioritizedReplay
+from rlbnk_baselines.configs import DQfDConfig
+from rlbnk_baselines.replay import Batch, PrioritizedReplay
 
 
 # ----------------------------------------------------------------- loss pieces (any leading shape)
@@ -123,7 +123,7 @@ class _Positions:
 
 # ----------------------------------------------------------------- the backend
 class NumpyBackend:
-    """The update, acting and Q values of :class:`baselines.dqfd.DQfD` in numpy; ``nets`` is always a
+    """The update, acting and Q values of :class:`rlbnk_baselines.dqfd.DQfD` in numpy; ``nets`` is always a
     ``dqfd.Nets`` (a stack of seeds' parameters, moments and counts)."""
 
     def __init__(self, config: DQfDConfig, layout):  # layout: a dqfd.Layout (no import: dqfd imports this module)

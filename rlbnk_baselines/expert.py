@@ -8,8 +8,8 @@ from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
-from baselines.records import EpisodeRecord
-from baselines.vector_env import as_vector
+from rlbnk_baselines.records import EpisodeRecord
+from rlbnk_baselines.vector_env import as_vector
 
 
 def evaluate(act_rows: Callable[[np.ndarray], np.ndarray], venv, episodes: int, seeds: Sequence[int],

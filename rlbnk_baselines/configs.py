@@ -2,7 +2,7 @@
 
 Kept apart from the learners so that reading a suite, checking its ``params`` and planning a run
 import neither torch nor the learners (seconds per process); each learner's module re-exports its
-own (``from baselines.ppo import PPOConfig``). The values a suite runs with are in
+own (``from rlbnk_baselines.ppo import PPOConfig``). The values a suite runs with are in
 ``suites/config/hyperparams/``.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 TIMEOUT_MODES = ("bootstrap", "terminal")  # PPO at a time limit: bootstrap V(s') or treat it as terminal
-DQFD_BACKENDS = ("numba", "numpy")  # DQfD's update: compiled (baselines/dqfd_numba.py) or the numpy reference
+DQFD_BACKENDS = ("numba", "numpy")  # DQfD's update: compiled (rlbnk_baselines/dqfd_numba.py) or the numpy reference
 # a stored knowledge step's old log-probability (store_knowledge_steps): log Q, or Q itself as the authors' script
 KNOWLEDGE_LOGPROBS = ("log", "raw")
 

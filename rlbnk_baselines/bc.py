@@ -1,11 +1,11 @@
 """Behaviour cloning (the RLBNK paper's "Imitation" curve): supervised learning of the expert's actions.
 
-A 2x64 Tanh network (``baselines.mlp.mlp``) trained with cross entropy on the demonstration
+A 2x64 Tanh network (``rlbnk_baselines.mlp.mlp``) trained with cross entropy on the demonstration
 (obs, action) pairs, minibatch Adam, on a shuffled split: ``val_fraction`` of the pairs are held out
 and training stops when the held-out loss has not improved for ``patience`` epochs; the weights of
 the best held-out epoch are kept. The policy acts greedily through a numpy copy of the network.
 BC never sees a reward, so the suites evaluate it as a flat line. With ``obs_scale`` (a
-:class:`baselines.obs_scale.ObsScale`, off by default) it trains on scaled observations and the
+:class:`rlbnk_baselines.obs_scale.ObsScale`, off by default) it trains on scaled observations and the
 policy scales the raw observations it is given.
 """
 
@@ -18,9 +18,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from baselines.configs import BCConfig  # noqa: F401 (re-exported: the learner's own config)
-from baselines.mlp import NumpyMLP, mlp, set_torch_threads
-from baselines.obs_scale import ObsScale
+from rlbnk_baselines.configs import BCConfig  # noqa: F401 (re-exported: the learner's own config)
+from rlbnk_baselines.mlp import NumpyMLP, mlp, set_torch_threads
+from rlbnk_baselines.obs_scale import ObsScale
 
 
 @dataclass

@@ -1,6 +1,6 @@
-"""DQfD's update and acting, compiled by numba: the default backend of :class:`baselines.dqfd.DQfD`.
+"""DQfD's update and acting, compiled by numba: the default backend of :class:`rlbnk_baselines.dqfd.DQfD`.
 
-The same algorithm as the numpy path of ``baselines/dqfd.py`` and ``baselines/replay.py`` (which stays
+The same algorithm as the numpy path of ``rlbnk_baselines/dqfd.py`` and ``rlbnk_baselines/replay.py`` (which stays
 the readable reference: the tests check this module against it, and both against torch autograd and
 ``torch.optim.Adam``), in one compiled call per env step: for each seed, the prioritized stratified
 draw from its replay, the gather of the batch, the forward passes, the hand-written backward, the
@@ -55,7 +55,7 @@ class Hyper(NamedTuple):
 
 
 def hyper(cfg) -> Hyper:
-    """:class:`Hyper` of a :class:`baselines.configs.DQfDConfig`."""
+    """:class:`Hyper` of a :class:`rlbnk_baselines.configs.DQfDConfig`."""
     return Hyper(float(cfg.huber_delta), float(cfg.lambda_n), float(cfg.lambda_e), float(cfg.lambda_l2),
                  float(cfg.margin), float(cfg.max_grad_norm), float(cfg.lr), float(cfg.adam_eps), float(cfg.alpha),
                  float(cfg.eps_a), float(cfg.eps_d), int(cfg.target_update))
@@ -449,8 +449,8 @@ def q_values(row, obs, d, h, n_act):
 
 # ----------------------------------------------------------------- the backend
 class NumbaBackend:
-    """The update, acting and Q values of :class:`baselines.dqfd.DQfD` through the kernels above; the
-    same interface as :class:`baselines.dqfd_numpy.NumpyBackend`."""
+    """The update, acting and Q values of :class:`rlbnk_baselines.dqfd.DQfD` through the kernels above; the
+    same interface as :class:`rlbnk_baselines.dqfd_numpy.NumpyBackend`."""
 
     def __init__(self, config, layout):
         self.config, self.layout = config, layout
@@ -491,7 +491,7 @@ class NumbaBackend:
         return out
 
     def loss_and_grad(self, nets, batch, weights: np.ndarray, with_loss: bool = False):
-        """The loss of each seed's :class:`baselines.replay.Batch` (gradients into ``nets.grad``):
+        """The loss of each seed's :class:`rlbnk_baselines.replay.Batch` (gradients into ``nets.grad``):
         (per-seed loss if ``with_loss``, |1-step TD| (S', B))."""
         n_seeds, bsz = batch.action.shape
         w = self._work_for(bsz)
@@ -516,8 +516,8 @@ def warm_up() -> None:
     load the kernels instead of each compiling them at the same time (about 20 s of CPU each)."""
     from types import SimpleNamespace
 
-    from baselines.configs import DQfDConfig
-    from baselines.replay import PrioritizedReplay, row_width
+    from rlbnk_baselines.configs import DQfDConfig
+    from rlbnk_baselines.replay import PrioritizedReplay, row_width
 
     cfg, d, h, n_act, bsz = DQfDConfig(), 2, 4, 2, 4  # the sizes do not enter the types
     backend = NumbaBackend(cfg, SimpleNamespace(obs_dim=d, hidden=h, n_actions=n_act))
