@@ -16,6 +16,7 @@ checkout (:func:`checkout`); an installed copy says so instead.
 from __future__ import annotations
 
 import os
+from functools import lru_cache
 from importlib.resources import files
 from pathlib import Path
 
@@ -45,6 +46,7 @@ CACHE = results() / "cache"  # artifacts reused across runs (PPO-finetune's pre-
 PUBLISHED = results() / "published"  # `suites publish` writes here; a checkout's are the repository's
 
 
+@lru_cache(maxsize=1)
 def checkout() -> Path | None:
     """The git checkout the package runs from (the folder above it holding this project's
     pyproject.toml), or None for an installed copy."""

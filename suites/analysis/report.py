@@ -245,7 +245,6 @@ def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, m
         body.append([row_label, *cells])
     env = manifest.get("environment") or {}
     lines = [markdown_table(["setting", *(label(methods, m) for m in cols)], body)]
-    wall = int(round(float(manifest.get("wall_time_s") or 0)))
     shown = table[table["setting"].isin([r[0] for r in rows]) & table["method"].isin(cols)]
     counts = shown.groupby(["setting", "method"])["seed"].nunique() if "seed" in shown else pd.Series(dtype=int)
     over = (f"seeds {manifest.get('seeds')}" if counts.empty or counts.min() == counts.max() else
@@ -255,7 +254,7 @@ def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, m
     stopped = (f" Published with --partial: {partial['finished_trials']} of its {partial['trials']} planned trials "
                f"finished (status {partial['status']})." if partial else "")
     lines += ["", f"Mean ± std over {over}; jump-start = first {JUMP_START_EPISODES} episodes, "
-              f"final = last {FINAL_EPISODES}. Run: `{run_command(manifest)}`, {wall // 60}:{wall % 60:02d} wall "
+              f"final = last {FINAL_EPISODES}. Run: `{run_command(manifest)}`, {_clock(float(manifest.get('wall_time_s') or 0))} wall "
               f"on {run_cpus(manifest)} CPUs, manifest sha256 "
               f"`{manifest_hash[:16]}` (its commit and packages), lock sha256 "
               f"`{(env.get('lock_sha256') or '')[:16]}`, {len(env.get('differs') or {})} package(s) off the lock, "
@@ -274,12 +273,13 @@ def noise_table(evals: pd.DataFrame, setting: dict, methods: dict) -> str:
     return markdown_table(["method", *(f"Phi = {p:.2f}" for p in setting["noise"])], rows)
 
 
-def _wall(seconds) -> str:
-    """A run's wall time as h:mm:ss (its manifest keeps the float seconds)."""
+def _clock(seconds) -> str:
+    """A run's wall time as m:ss, as the headline and the progress lines give it (its manifest keeps
+    the float seconds)."""
     if not isinstance(seconds, (int, float)):
         return "unknown"
-    minutes, secs = divmod(round(seconds), 60)
-    return f"{minutes // 60}:{minutes % 60:02d}:{secs:02d}"
+    seconds = int(round(seconds))
+    return f"{seconds // 60}:{seconds % 60:02d}"
 
 
 def make_report(run_dir: Path, log=print) -> Path:
@@ -300,7 +300,7 @@ def make_report(run_dir: Path, log=print) -> Path:
         "",
         f"Seeds: {manifest.get('seeds')}. Code: commit {manifest.get('git', {}).get('commit')}"
         + (" (uncommitted changes)" if manifest.get("git", {}).get("dirty") else "")
-        + f". Run status: {manifest.get('status')}; wall time {_wall(manifest.get('wall_time_s'))} on "
+        + f". Run status: {manifest.get('status')}; wall time {_clock(manifest.get('wall_time_s'))} on "
         f"{manifest.get('machine', {}).get('cpus')} CPUs.",
         "",
         f"Curves are {SMOOTH}-episode moving averages of the true return; jump-start = mean of the first "

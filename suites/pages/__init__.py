@@ -12,7 +12,7 @@ import argparse
 import re
 from pathlib import Path
 
-from suites.locations import MEASURED_DIR, checkout
+from suites.locations import MEASURED_DIR, checkout, checkout_published
 
 
 class PageError(Exception):
@@ -28,7 +28,8 @@ def _root() -> Path:
 
 
 def _published() -> Path:
-    return _root() / "results" / "published"
+    _root()  # one line where there is no checkout
+    return checkout_published()
 
 
 def _cli(parser: argparse.ArgumentParser) -> str:
@@ -94,11 +95,11 @@ def rendered(parser: argparse.ArgumentParser, root: Path | None = None) -> dict[
     from suites.pages.measured import measured_files
 
     root = root or _root()
-    out = {page: (make(parser) if make is _cli else make()) for page, make in PAGES.items()}
+    out = {page: make(parser) if make is _cli else make() for page, make in PAGES.items()}
     for (page, name), make in BLOCKS.items():
         text = out.get(page) or (root / page).read_text()
         out[page] = _with_block(text, name, make(), page)
-    here = MEASURED_DIR.relative_to(root) if MEASURED_DIR.is_relative_to(root) else MEASURED_DIR
+    here = MEASURED_DIR.relative_to(root)  # the package of this checkout
     out.update({str(here / name): text for name, text in measured_files(_published()).items()})
     return out
 

@@ -57,9 +57,8 @@ def read_tables(paths: list[Path]) -> dict[str, pd.DataFrame]:
         missing = [c for c in ("setting", "method", "seed") if c not in table.columns]
         if missing:
             raise PerSeedError(f"{path}: not a per-seed table (no column {', '.join(missing)})")
-        path = Path(path)
-        source = path.stem if path.parent == MEASURED_PER_SEED else path.parent.name or str(path)
-        out.update(_by_suite(table, source))
+        path = Path(path)  # a run's report/per_seed.csv, or the package's per_seed/<run>.csv
+        out.update(_by_suite(table, path.parent.name if path.name == "per_seed.csv" else path.stem))
     return out
 
 
