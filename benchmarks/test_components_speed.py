@@ -96,7 +96,8 @@ def test_report_generation(benchmark, tmp_path_factory):
     """The report of a smoke run of every suite, from its stored records."""
     from suites.definition.registry import load_suite
     from suites.analysis.report import make_report
-    from suites.execution.runner import execute, plan
+    from suites.execution.plan import plan
+    from suites.execution.runner import execute
 
     run_dir = tmp_path_factory.mktemp("run") / "all"
     execute(plan(load_suite("all"), smoke=True), run_dir, log=lambda *_: None)

@@ -212,7 +212,8 @@ def test_dqfd_block_in_run(benchmark, jax, tmp_path, backend):
 
     from dqfd_jax_backend import install
     from suites.definition.registry import load_suite
-    from suites.execution.runner import artifact_key, plan, prepare_artifacts
+    from suites.execution.plan import artifact_key, plan
+    from suites.execution.runner import prepare_artifacts
     from suites.execution.trial import make_spec, run_trial
 
     seeds, episodes = 5, int(os.environ.get("RLBNK_BLOCK_EPISODES", "150"))

@@ -15,7 +15,8 @@ from pathlib import Path
 
 from suites.analysis.regression import GATE_FILE, SPEED_RUNS, judge, judgement, only_speed_failed, write_reference
 from suites.definition.registry import load_suite
-from suites.execution.runner import execute, plan
+from suites.execution.plan import plan
+from suites.execution.runner import execute
 
 
 def run_check(update: bool = False, num_cpus: int | None = None, smoke: bool = True, log=print) -> int:

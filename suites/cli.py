@@ -142,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     expert = sub.add_parser("expert", help="train a PPO expert of a task (writes suites/experts/<task>-<name>.npz)")
     expert.set_defaults(func=cmd_expert)
     expert.add_argument("action", choices=["train"])
-    expert.add_argument("task", choices=["cartpole"])
+    expert.add_argument("task", choices=_expert_tasks())
     expert.add_argument("--seed", type=int, default=0)
     expert.add_argument("--target", type=_expert_target, default=500.0,
                         help="greedy mean return to aim at, in (0, 500]; below 500 the first checkpoint within "
@@ -228,7 +228,7 @@ def cmd_demos_study(args) -> int:
     out = args.out or protocol_study.OUT
     check_writable(out, "--out folder")
     print("demonstration protocols against the paper's NIW tables:", flush=True)
-    frame = protocol_study.run_study(args.tasks or protocol_study.TASKS, args.seeds,
+    frame = protocol_study.run_study(args.tasks, args.seeds,
                                      log=lambda line: print(line, flush=True))
     protocol_study.write_study(frame, out, ["python", "-m", "suites", "demos-study", *sys.argv[2:]])
     for row in protocol_study.summary(frame).itertuples():
@@ -365,7 +365,7 @@ def cmd_list(args) -> int:
 
 def cmd_run(args) -> int:
     from suites.definition.registry import extended, suite_named
-    from suites.execution import rates
+    from suites.execution.estimate import rates
 
     suite = suite_named(args.suite)
     rates.use_cache(args.cache_dir)  # the estimate reads the calibration stored with the run's cache
@@ -400,7 +400,8 @@ def _dry_run_cpus(args) -> int | None:
 
 
 def _run_suite(args, suite) -> int:
-    from suites.execution.runner import RunError, execute, new_run_dir, plan
+    from suites.execution.plan import RunError, plan
+    from suites.execution.runner import execute, new_run_dir
 
     seeds, episodes, smoke = args.seeds, args.episodes, args.smoke
     adaptive = None
@@ -530,6 +531,29 @@ def cmd_conditions(args) -> int:
     return 0
 
 
+class _Lazy:
+    """argparse ``choices`` read on use (a bad value, ``--help``), not on every start."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __contains__(self, value) -> bool:
+        return value in self.fn()
+
+    def __iter__(self):
+        return iter(self.fn())
+
+
+def _expert_tasks() -> _Lazy:
+    """The tasks a PPO expert can be trained on: not variants, of an env kind with ``ppo_expert``."""
+    def tasks() -> list[str]:
+        from suites.definition.registry import load_tasks
+
+        return [name for name, task in load_tasks().items() if not task.variant_of and task.kind.ppo_expert]
+
+    return _Lazy(tasks)
+
+
 def _expert_target(text: str) -> float:
     from suites.experts.train import check_target
 
@@ -540,12 +564,12 @@ def _expert_target(text: str) -> float:
 
 
 def cmd_calibrate(args) -> int:
-    from suites.execution import rates
-    from suites.execution.timing import calibrate
+    from suites.execution.estimate import rates
+    from suites.execution.estimate.calibrate import calibrate
 
     cache = args.cache_dir or rates.default_cache()
     if args.check is not None:
-        from suites.execution.accuracy import estimate_vs_measured
+        from suites.execution.estimate.accuracy import estimate_vs_measured
 
         _run_folders([args.check])
         print(estimate_vs_measured(args.check, rates.load(cache)))
@@ -563,16 +587,18 @@ def cmd_calibrate(args) -> int:
 
 def cmd_expert(args) -> int:
     from suites.experts import HERE
-    from suites.experts.train import ExpertTrainingError, check_name, train_cartpole_expert
+    from suites.definition.registry import load_tasks
+    from suites.experts.train import ExpertTrainingError, check_name, train_expert
 
+    task = load_tasks()[args.task]
     try:
-        check_name(args.name, args.target)
+        check_name(args.name, args.target, task.env)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     check_writable(HERE, "expert folder")
     try:
-        train_cartpole_expert(seed=args.seed, target=args.target, name=args.name)
+        train_expert(task, seed=args.seed, target=args.target, name=args.name)
     except ExpertTrainingError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -582,7 +608,7 @@ def cmd_expert(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", category=FutureWarning)  # pgmpy's deprecation notices
     args = build_parser().parse_args(argv)
-    from suites.execution.runner import RunError
+    from suites.execution.plan import RunError
 
     try:
         return args.func(args)

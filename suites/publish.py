@@ -4,7 +4,7 @@ It copies into ``results/published/<suite>-<seeds>/`` (``-ep<N>`` after it for a
 ``--episodes N``) what the report is made from, and nothing that names this machine:
 - ``records.parquet``: the records, zstd, without ``wall_time`` (the only field two runs of one seed
   may differ in), so publishing a rerun of the same plan on the same machine type gives the same bytes;
-- ``timings.csv``: what ``wall_time`` said, one row per block (``suites.execution.rates``), which the
+- ``timings.csv``: what ``wall_time`` said, one row per block (``suites.execution.estimate.rates``), which the
   dry-run's estimates are made from;
 - ``manifest.json``, with this machine's paths cut down to names (a published file names no path here);
 - ``artifacts/knowledge-*.json``: the knowledge modules the report describes;
@@ -75,7 +75,7 @@ def publish(run_dir: Path, to: Path | None = None, force: bool = False, partial:
     """``partial``: a run still going (or stopped), its finished seeds only, to
     ``<suite>-<seeds>-partial``; ``run --resume`` of the published folder goes on from them."""
     from suites.analysis.report import make_report
-    from suites.execution.rates import block_timings
+    from suites.execution.estimate.rates import block_timings
 
     run_dir = Path(run_dir).resolve()
     manifest = read_manifest(run_dir, require=("suite", "status"))

@@ -2,7 +2,8 @@
 (``test_policies.py``, ``test_watch.py``, ``test_reevaluate.py``)."""
 
 from suites.definition.registry import load_suite
-from suites.execution.runner import artifact_key, plan, prepare_artifacts
+from suites.execution.plan import artifact_key, plan
+from suites.execution.runner import prepare_artifacts
 from suites.execution.trial import make_spec, run_trial
 from suites.store import runs
 

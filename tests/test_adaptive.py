@@ -10,7 +10,7 @@ from suites.analysis.claims import sequential_claims
 from suites.analysis.per_seed import per_seed_table
 from suites.definition.registry import load_suite, load_tasks
 from suites.execution import adaptive
-from suites.execution.runner import RunError
+from suites.execution.plan import RunError
 from suites.store import runs
 
 EPISODES = 200  # the checkpoint after episode 200 exists (the level claims' metric)
@@ -139,7 +139,7 @@ def test_bad_adaptive_options_are_one_line_errors(tmp_path, fake):
 
 @pytest.mark.slow  # every look tests the sparse-reward claims
 def test_a_finished_fixed_run_continues_as_the_first_round(tmp_path, monkeypatch):
-    from suites.execution.runner import plan
+    from suites.execution.plan import plan
 
     monkeypatch.setattr(adaptive, "execute", FakeExecutor())
     run(tmp_path / "auto")

@@ -3,6 +3,7 @@ the method and the baselines never import the benchmark. Read from the source, e
 (those inside functions too), followed through the modules they reach."""
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -126,3 +127,60 @@ def test_the_rooms_form_an_order():
 def test_a_circle_is_found():
     graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert cycles(graph) == [["a", "b", "c"]] and cycles({"a": {"b"}, "b": set()}) == []
+
+
+def _where_a_new_thing_goes() -> list[str]:
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    section = text.split("## Where a new thing goes", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"`([^`\n]+)`", section)
+
+
+def _named_but_missing(names: list[str]) -> list[str]:
+    """The files, folders and dotted names of docs/architecture.md's "Where a new thing goes" that
+    do not exist: a path (``<name>`` and ``*`` stand for any, so their folder must exist), a file
+    name alone (somewhere in the packages), or ``module.attribute`` under suites or a top package."""
+    missing = []
+    for name in names:
+        if "/" in name and " " not in name:
+            path = ROOT / name if (ROOT / name.split("/")[0]).exists() else ROOT / "suites" / name
+            if "<" in name or "*" in name:
+                path = path.parent
+            if not path.exists():
+                missing.append(name)
+        elif re.fullmatch(r"\w+\.(py|toml)", name):
+            if not any(ROOT.glob(f"*/**/{name}")):
+                missing.append(name)
+        elif re.fullmatch(r"[a-z_]+(\.[A-Za-z_]+)+", name) and not name.endswith(".toml"):
+            if not any(_resolves(prefix + name) for prefix in ("", "suites.")):
+                missing.append(name)
+    return missing
+
+
+def _resolves(dotted: str) -> bool:
+    import importlib
+
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        try:
+            for attr in parts[cut:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def test_where_a_new_thing_goes_names_what_exists():
+    names = _where_a_new_thing_goes()
+    assert len(names) > 30 and "suites/learners/<name>.py" in names and "suites/envs/<env>.py" in names
+    assert _named_but_missing(names) == []
+
+
+def test_a_stale_name_in_where_a_new_thing_goes_is_found():
+    assert _named_but_missing(["execution/timing.py", "registry.LEARNER_CONFIGS", "suites/gone/<name>.py",
+                               "nowhere.py", "suites/learners/<name>.py", "learners.Block"]) == \
+        ["execution/timing.py", "registry.LEARNER_CONFIGS", "suites/gone/<name>.py", "nowhere.py"]

@@ -7,10 +7,12 @@ import pytest
 
 from suites.analysis.compare import compare_runs
 from suites.definition.registry import load_suite
-from suites.execution.cost import estimate_seconds, rate
-from suites.execution.runner import MAX_BLOCK, SMOKE_CAPS, SMOKE_DQFD_EPISODES, blocks, eta_seconds, plan
+from suites.execution.estimate.cost import estimate_seconds, rate
+from suites import learners
+from suites.execution.plan import MAX_BLOCK, blocks, plan
+from suites.execution.progress import eta_seconds
 from suites.execution.trial import block_id
-from suites.execution import rates
+from suites.execution.estimate import rates
 from suites.store import runs
 
 
@@ -58,11 +60,12 @@ def test_a_smoke_plan_caps_bc_s_fit_and_dqfd_s_updates():
     assert set(by) == {(t.setting.name, t.method.name) for t in full.trials}
     for (setting, method), t in by.items():
         if method == "dqfd":
-            assert t.episodes == SMOKE_DQFD_EPISODES and t.params["pretrain_steps"] == SMOKE_CAPS["dqfd"]["pretrain_steps"]
+            dqfd = learners.get("dqfd")
+            assert t.episodes == dqfd.smoke_episodes == 4 and t.params["pretrain_steps"] == dqfd.smoke_caps["pretrain_steps"]
         else:
             assert t.episodes == load_suite("normal").smoke_episodes
         if method == "bc":
-            assert t.params["max_epochs"] == SMOKE_CAPS["bc"]["max_epochs"]
+            assert t.params["max_epochs"] == learners.get("bc").smoke_caps["max_epochs"] == 25
     assert all("max_epochs" not in t.params and "pretrain_steps" not in t.params for t in full.trials)
     # episodes asked for are what every learner gets, DQfD too
     assert {t.episodes for t in plan(load_suite("normal"), episodes=7, smoke=True).trials} == {7}

@@ -4,8 +4,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from suites.definition.registry import PHYSICS_FIELDS
+from suites.envs import env_kind
 from suites.envs.cartpole import PHYSICS, make_cartpole
+from suites.store.runs import PHYSICS_COLUMNS
 from suites.envs.vector import VectorCartPole
 
 PARAMS = ["gravity", "masscart", "masspole", "total_mass", "length", "polemass_length", "force_mag", "tau"]
@@ -69,7 +70,8 @@ VARIANTS = {"pole_length": 3.0, "cart_mass": 10.0, "pole_mass": 0.5, "gravity": 
 
 
 def test_the_settable_physics_are_the_registrys():
-    assert set(PHYSICS) == set(VARIANTS) and tuple(PHYSICS) == PHYSICS_FIELDS
+    assert set(PHYSICS) == set(VARIANTS) and env_kind("cartpole").physics is PHYSICS
+    assert list(PHYSICS) == PHYSICS_COLUMNS
 
 
 @pytest.mark.parametrize("name", sorted(VARIANTS))

@@ -90,7 +90,7 @@ def test_calibration_rate_is_the_mean_of_before_and_after():
 def test_calibration_leaves_the_trials_random_streams_alone():
     import torch
 
-    from suites.execution.calibration import calibrate
+    from suites.execution.speed_unit import calibrate
 
     torch.manual_seed(7)
     np.random.seed(7)

@@ -183,7 +183,8 @@ def test_resume_of_a_folder_without_a_run(tmp_path):
 
 def test_resume_with_a_corrupt_demonstration_file(tmp_path):
     from suites.definition.registry import load_suite
-    from suites.execution.runner import plan, prepare_artifacts
+    from suites.execution.plan import plan
+    from suites.execution.runner import prepare_artifacts
     from suites.store.runs import RUN_FORMAT, write_manifest
 
     the_plan = plan(load_suite("normal"), smoke=True)
@@ -198,7 +199,8 @@ def test_resume_with_a_corrupt_demonstration_file(tmp_path):
 
 def test_resume_with_a_corrupt_knowledge_module(tmp_path):
     from suites.definition.registry import load_suite
-    from suites.execution.runner import plan, prepare_artifacts
+    from suites.execution.plan import plan
+    from suites.execution.runner import prepare_artifacts
     from suites.store.runs import RUN_FORMAT, write_manifest
 
     the_plan = plan(load_suite("normal"), smoke=True)

@@ -9,10 +9,12 @@ from suites.analysis.report import summary_table
 from suites.definition import protocol
 from suites.definition.registry import load_methods, load_suite, load_tasks
 from suites.envs.vector import make_vector_env
-from suites.execution import cost, trial
+from suites.execution import trial
+from suites.execution.estimate import cost
 from suites.execution.artifacts import DEMO_SEED
 from suites.execution.evaluation import greedy_episodes
-from suites.execution.runner import plan, prepare_artifacts
+from suites.execution.plan import plan
+from suites.execution.runner import prepare_artifacts
 from suites.execution.trial import (CHECKPOINT_SEED_OFFSET, EVAL_SEED_OFFSET, NOISE_SEED_OFFSET, checkpoint_seeds,
                                     learner_records, make_spec, run_trial)
 from suites.store import phases

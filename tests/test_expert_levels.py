@@ -7,6 +7,7 @@ import pytest
 import suites.experts.train as train
 from rlbnk_baselines.expert import evaluate
 from suites.cli import build_parser, cmd_expert
+from suites.definition.registry import load_tasks
 from suites.envs.cartpole import make_cartpole
 from suites.experts import available, load_expert
 
@@ -64,7 +65,7 @@ def scripted_returns(monkeypatch, quick: float, full: list[float]):
     ``full`` in turn. Training itself is the real PPO."""
     calls = iter(full)
 
-    def fake(agent, episodes, seed):
+    def fake(agent, episodes, seed, task):
         value = quick if episodes == 20 else next(calls)
         return np.full(episodes, value)
 
@@ -80,7 +81,7 @@ def saved(monkeypatch, tmp_path):
 
 def test_a_checkpoint_whose_100_episodes_leave_the_band_is_rejected_and_training_goes_on(monkeypatch, saved):
     scripted_returns(monkeypatch, quick=100.0, full=[60.0, 130.0, 110.0])
-    meta = train.train_cartpole_expert(seed=0, target=100.0, name="levelcheck", max_episodes=40, log=lambda s: None)
+    meta = train.train_expert(load_tasks()["cartpole"], seed=0, target=100.0, name="levelcheck", max_episodes=40, log=lambda s: None)
     every = train.BAND_EVAL_EVERY
     assert meta["train_episodes"] == 3 * every and meta["eval_return_mean"] == 110.0
     assert meta["rejected"] == [[every, 60.0], [2 * every, 130.0]]
@@ -91,7 +92,7 @@ def test_a_checkpoint_whose_100_episodes_leave_the_band_is_rejected_and_training
 def test_no_checkpoint_in_the_band_is_a_clear_error_and_saves_nothing(monkeypatch, saved):
     scripted_returns(monkeypatch, quick=100.0, full=[10.0] * 10)
     with pytest.raises(train.ExpertTrainingError, match=r"no greedy checkpoint within 10 episodes.*another --seed"):
-        train.train_cartpole_expert(seed=0, target=100.0, name="levelcheck", max_episodes=10, log=lambda s: None)
+        train.train_expert(load_tasks()["cartpole"], seed=0, target=100.0, name="levelcheck", max_episodes=10, log=lambda s: None)
     assert list(saved.iterdir()) == []
 
 
@@ -104,9 +105,9 @@ def test_the_cli_refuses_a_target_outside_0_500(target, capsys):
 
 def test_the_cli_passes_target_and_name_and_keeps_ppo_for_the_full_expert(monkeypatch, capsys):
     seen = []
-    monkeypatch.setattr(train, "train_cartpole_expert", lambda **kw: seen.append(kw) or {})
+    monkeypatch.setattr(train, "train_expert", lambda task, **kw: seen.append((task, kw)) or {})
     args = build_parser().parse_args(["expert", "train", "cartpole", "--target", "250", "--name", "ppo250"])
-    assert cmd_expert(args) == 0 and seen == [{"seed": 0, "target": 250.0, "name": "ppo250"}]
+    assert cmd_expert(args) == 0 and seen == [(load_tasks()["cartpole"], {"seed": 0, "target": 250.0, "name": "ppo250"})]
     default = build_parser().parse_args(["expert", "train", "cartpole"])
     assert (default.target, default.name) == (500.0, "ppo")
     clash = build_parser().parse_args(["expert", "train", "cartpole", "--target", "100"])  # would overwrite ppo

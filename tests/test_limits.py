@@ -7,9 +7,9 @@ import pytest
 from test_cli import assert_one_line_exit_2, cli
 
 from suites.definition.registry import MAX_EPISODES, MAX_SEEDS, MAX_TRIALS, DefinitionError, suite_named
-from suites.execution import runner
+from suites.execution import plan as planning
 from suites.execution.adaptive import check_options
-from suites.execution.runner import RunError, plan
+from suites.execution.plan import RunError, plan
 
 SUITE = """
 seeds = {seeds}
@@ -35,7 +35,7 @@ def nothing_built(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("a trial was built before the bound was checked")
 
-    monkeypatch.setattr(runner, "PlannedTrial", refuse)
+    monkeypatch.setattr(planning, "PlannedTrial", refuse)
 
 
 def test_too_many_seeds_on_the_command_line_fail_before_the_plan_is_built(nothing_built):

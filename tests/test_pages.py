@@ -14,7 +14,7 @@ def test_every_generated_page_is_up_to_date():
 def test_the_package_carries_the_published_measurements():
     """An installed copy estimates and validates from the published runs (suites/measured/)."""
     from suites.analysis.claims.suite_data import published_tables
-    from suites.execution import rates
+    from suites.execution.estimate import rates
     from suites.locations import checkout_published
 
     measured = rates.measured_timings()

@@ -22,7 +22,8 @@ from suites.definition.registry import DefinitionError, extended, load_tasks, su
 from suites.envs.vector import VectorCartPole
 from suites.definition.plugins import PluginError, PluginPolicy
 from suites.execution.plugin import PluginRecordError, checked_records, plugin_env
-from suites.execution.runner import artifact_key, blocks, cluster_runtime_env, plan, prepare_artifacts
+from suites.execution.plan import artifact_key, blocks, plan
+from suites.execution.runner import cluster_runtime_env, prepare_artifacts
 from suites.execution.trial import make_spec, run_trial
 from suites.store import phases
 from suites.store.runs import COLUMNS, WALL_TIME_COLUMNS

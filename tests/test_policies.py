@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from policy_runs import trial_specs
+from suites.learners import ppo as ppo_learner
 from suites.definition import protocol
 from suites.definition.registry import load_tasks
 from suites.execution.evaluation import greedy_episodes
@@ -119,7 +120,7 @@ def test_a_rerun_block_saves_the_same_policy(tmp_path):
         run_trial(spec)
         with np.load(policy_path(tmp_path / name, spec["members"]["0"])) as data:
             arrays.append({k: data[k] for k in data.files if k != "meta"})
-    assert arrays[0].keys() == arrays[1].keys() and set(policies.PPO_STATE) <= arrays[0].keys()
+    assert arrays[0].keys() == arrays[1].keys() and set(ppo_learner.STATE) <= arrays[0].keys()
     for key in arrays[0]:
         np.testing.assert_array_equal(arrays[0][key], arrays[1][key])
 

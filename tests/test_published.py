@@ -104,7 +104,7 @@ def test_calibrate_check_reads_a_published_runs_block_clocks(records):
     """Its records carry no wall_time: `calibrate --check` takes the clocks from its timings.csv."""
     import pandas as pd
 
-    from suites.execution.accuracy import estimate_vs_measured
+    from suites.execution.estimate.accuracy import estimate_vs_measured
 
     folder = records.parent
     out = estimate_vs_measured(folder)

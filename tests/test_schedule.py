@@ -8,9 +8,9 @@ import pandas as pd
 import pytest
 
 from suites.definition.registry import load_suite
-from suites.execution import cost, rates
-from suites.execution.runner import MAX_BLOCK, blocks, plan
-from suites.execution.schedule import Pair, block_sizes, order, simulate, split
+from suites.execution.estimate import cost, rates
+from suites.execution.plan import MAX_BLOCK, blocks, plan
+from suites.execution.estimate.schedule import Pair, block_sizes, order, simulate, split
 from suites.store import runs
 
 
@@ -219,8 +219,25 @@ def test_rates_of_a_cpu_with_the_same_name_and_another_identity_are_not_reused(t
     assert not nothing.calibrated and nothing.source.startswith("UNCALIBRATED")
 
 
+def test_a_run_made_beside_other_work_does_not_slow_the_estimate(tmp_path):
+    """Two published runs of one CPU, one of them at half speed (another process shared its CPUs): the
+    rates are the faster run's, not the pool of both, which the longer, slowed run would dominate."""
+    published = tmp_path / "published"
+    for name in ("alone", "shared"):
+        (published / name).mkdir(parents=True)
+    alone = rates.block_timings(fake_run(tmp_path / "run"))
+    alone.to_csv(published / "alone" / "timings.csv", index=False)
+    shared = alone.assign(seconds=alone["seconds"] * 2, learn_seconds=alone["learn_seconds"] * 2,
+                          checkpoint_seconds=alone["checkpoint_seconds"] * 2)
+    shared.to_csv(published / "shared" / "timings.csv", index=False)
+    both = rates.load(tmp_path / "no-cache", published, cpu="Test CPU 1")
+    assert both.points["ppo"] == {2: pytest.approx(800 / 4.0)} and both.points["eval"] == {1: 1000.0}
+    assert both.points["checkpoint"] == {10: pytest.approx(200.0)}
+    assert "alone" in both.source and "shared" in both.source
+
+
 def test_the_estimate_against_a_finished_runs_clocks(tmp_path):
-    from suites.execution.accuracy import estimate_vs_measured
+    from suites.execution.estimate.accuracy import estimate_vs_measured
 
     source = rates.Rates("hand-made", True, points={"ppo": {2: 100.0}, "eval": {1: 1000.0}, "checkpoint": {10: 200.0}},
                          gain={}, lengths={("cartpole", "ppo"): 400 / 3, ("cartpole", "expert"): 500.0}, start_up=15.0)
@@ -237,7 +254,7 @@ def test_the_estimate_against_a_finished_runs_clocks(tmp_path):
 
 
 def test_calibrate_times_every_kind_and_the_estimate_uses_it(tmp_path, monkeypatch):
-    from suites.execution import timing
+    from suites.execution.estimate import calibrate as timing
 
     for name, value in {"PPO_UPDATE": 20, "BUDGET_S": 0.05, "DEMO_PAIRS": 200, "DQFD_PRETRAIN": 2,
                         "PPO_SEEDS": (1, 2), "DQFD_SEEDS": (1, 2), "GUIDE_SEEDS": 2}.items():

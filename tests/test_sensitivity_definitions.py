@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from suites.definition.registry import DefinitionError, load_methods, load_suite, load_tasks
-from suites.execution.artifacts import DEMO_SEED, NoisyExpert, build_demos, demo_seed
-from suites.execution.runner import blocks, plan
+from suites.execution.artifacts import DEMO_SEED, build_demos, demo_seed
+from suites.experts.noisy import NoisyExpert
+from suites.execution.plan import blocks, plan
 from suites.store import demos as demo_files
 
 BASE = """
@@ -126,11 +127,11 @@ def test_observation_ranges_are_checked(tmp_path):
 
 
 def test_the_cost_estimate_counts_fitting_bc_on_the_demonstrations(tmp_path):
-    from suites.execution import rates
-    from suites.execution.cost import estimate_seconds
+    from suites.execution.estimate import rates
+    from suites.execution.estimate.cost import estimate_seconds
 
     small = [t for t in plan(suite(tmp_path, "demo_pairs = 150", '["bc"]')).trials]
     large = [t for t in plan(suite(tmp_path, "demo_pairs = 10000", '["bc"]')).trials]
-    # 3 seeds x (10000 - 150) pairs x BC's measured fit per pair (suites.execution.rates)
+    # 3 seeds x (10000 - 150) pairs x BC's measured fit per pair (suites.execution.estimate.rates)
     fit = rates.current().fit["bc"]
     assert fit > 0 and estimate_seconds(large) - estimate_seconds(small) == pytest.approx(3 * 9850 * fit)

@@ -14,7 +14,8 @@ import pytest
 from suites.analysis.report import make_report
 from suites.definition.registry import load_suite
 from suites.execution.artifacts import demo_seed
-from suites.execution.runner import execute, plan
+from suites.execution.plan import plan
+from suites.execution.runner import execute
 from suites.store import demos as demo_files
 
 ROOT = Path(__file__).resolve().parent.parent

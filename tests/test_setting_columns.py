@@ -11,7 +11,8 @@ import pytest
 from suites.analysis.leaderboard import collect, leaderboard, to_markdown
 from suites.definition.registry import load_suite
 from suites.envs.cartpole import PHYSICS
-from suites.execution.runner import artifact_key, plan, prepare_artifacts
+from suites.execution.plan import artifact_key, plan
+from suites.execution.runner import prepare_artifacts
 from suites.execution.trial import make_spec, run_trial
 from suites.store import runs
 

@@ -110,7 +110,7 @@ def test_a_missing_suite_file_names_it_and_the_rule(tmp_path):
     ("tasks", 'variant_of = "cartpole"', 'variant_of = "cartpole_v0"', "field 'cartpole_heavy.variant_of': "
                                                                        "'cartpole_v0' is not allowed"),
     ("methods", 'learner = "ppo"', 'learner = "ppx"', "field 'ppo_short_updates.learner': 'ppx' is not allowed; "
-                                                     "allowed: ppo, ppo_finetune"),
+                                                     "allowed: bc, dqfd, expert, knowledge, ppo, ppo_finetune"),
     ("methods", "params = { update_timestep = 100 }", "params = { update_timestep = -1 }",
      "ppo_short_updates.params"),
     ("methods", 'label = "PPO (this folder\'s)"', 'guide = "swich"', "field 'ppo.guide': 'swich' is not allowed"),
@@ -141,7 +141,7 @@ def test_include_takes_built_in_suites_and_sibling_files(tmp_path):
 
 
 def test_the_folders_definitions_are_part_of_what_a_resume_must_match(tmp_path):
-    from suites.execution.runner import plan
+    from suites.execution.plan import plan
 
     path = folder(tmp_path)
     before = plan(suite_named(str(path)), smoke=True).key()

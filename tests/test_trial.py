@@ -11,7 +11,8 @@ from suites.store import phases
 from suites.store import runs as results
 from suites.store.knowledge import ArtifactError
 from suites.definition.registry import load_suite
-from suites.execution.runner import artifact_key, plan, prepare_artifacts
+from suites.execution.plan import artifact_key, plan
+from suites.execution.runner import prepare_artifacts
 from suites.execution.trial import block_id, make_spec, run_trial
 
 
@@ -158,7 +159,9 @@ def test_noise_setting_adds_evaluation_rows_per_phi(tmp_path):
 def test_a_failing_trial_is_retried_marked_failed_and_the_others_finish(tmp_path):
     import dataclasses
 
-    from suites.execution.runner import Plan, execute
+    from suites.execution.plan import Plan
+
+    from suites.execution.runner import execute
 
     the_plan = plan(load_suite("normal"), seeds=1, episodes=5, smoke=True)
     good = next(t for t in the_plan.trials if t.method.name == "ppo")

@@ -6,7 +6,7 @@ per method:
      confidently worse by more than the margin; seed noise alone does not fail it);
    - a throughput floor on *relative speed*: each block's env steps/s (all its seeds' steps over its
      wall time, less the time its greedy evaluation checkpoints took) divided by the rate of a fixed
-     calibration workload (``suites.execution.calibration``) timed in the same worker just before
+     calibration workload (``suites.execution.speed_unit``) timed in the same worker just before
      and after it. The median relative speed must stay above ``floor`` x the reference's. A machine
      that is slower or busy slows the calibration alike, so mostly only the learner's own slowdown
      fails it; but a block lasts seconds, and for one code one method's ratio to the reference came

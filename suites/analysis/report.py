@@ -29,6 +29,7 @@ from suites.definition.claims import load_claims
 from suites.definition.protocol import (EVAL_EPISODES, FINAL_EPISODES, JUMP_START_EPISODES, SOLVED_WINDOW,
                                         SOLVED_WITHIN)
 from suites.definition.registry import extended, load_methods, load_tasks
+from suites.definition.roles import headline_rows
 from suites.store.knowledge import load_knowledge
 from suites.store.phases import checkpoint_rows, fixed_policy_rows, noise_rows, training_rows
 from suites.store.machines import identity_label, run_cpus, run_identity
@@ -208,10 +209,7 @@ def conditions_lines(manifest: dict, tasks: dict) -> list[str]:
 
 # The README's results table: (setting, metric, row label) x methods, mean ± std over seeds.
 HEADLINE_METHODS = ("ppo", "rlbnk_switch", "rlbnk_switch_table2", "rlbnk_concat", "dqfd")
-HEADLINE_ROWS = (("cartpole", "jump_start", "CartPole jump-start"), ("cartpole", "final", "CartPole final"),
-                 ("catcher", "final", "Catcher final"), ("flappybird", "final", "FlappyBird final"),
-                 ("sparse_T100", "final", "sparse T=100 final"), ("pole_length", "final", "pole 3 m final"),
-                 ("cart_mass", "final", "cart 10 kg final"))
+HEADLINE_ROWS = headline_rows()  # suites/config/roles.toml's `headline`
 
 
 def run_command(manifest: dict) -> str:

@@ -16,9 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from suites import learners
 from suites.definition.registry import extended, load_methods, load_tasks
-from suites.envs.cartpole import PHYSICS
-from suites.envs.ple._game import FPS as PLE_FPS
 from suites.envs.vector import make_vector_env
 from suites.render.frames import env_frame
 from suites.render.gif import GifWriter
@@ -27,7 +26,6 @@ from suites.store.policies import SavedPolicy, load_policy, read_meta, saved_pol
 from suites.store.runs import RunDirError, check_writable, definitions_of, read_manifest
 
 FOLDER = "watch"  # the default place of the GIFs, in the run folder
-FIXED_LEARNERS = ("expert", "knowledge")  # methods that train nothing, so save no policy
 
 
 @dataclass
@@ -41,6 +39,11 @@ class Episode:
     @property
     def knowledge_share(self) -> float:
         return self.guided / self.length
+
+
+def _fixed(learner: str | None) -> bool:
+    """A built-in learner that trains nothing, so saves no policy (the expert, the knowledge module)."""
+    return learner in learners.names() and not learners.get(learner).saves_policy
 
 
 def _learner_of(run_dir: Path, method: str) -> str | None:
@@ -68,7 +71,7 @@ def find_policy(run_dir: Path, setting: str, method: str, seed: int) -> Path:
     methods = sorted({m["method"]["name"] for m in here.values()})
     if method not in methods:
         learner = _learner_of(run_dir, method)
-        what = (f"method {method!r} is a fixed policy ({learner}) and saves no policy" if learner in FIXED_LEARNERS
+        what = (f"method {method!r} is a fixed policy ({learner}) and saves no policy" if _fixed(learner)
                 else f"no saved policy of method {method!r} in setting {setting!r}")
         raise RunDirError(f"{what}; methods with saved policies in {setting}: {', '.join(methods)}")
     seeds = {m["seed"]: path for path, m in here.items() if m["method"]["name"] == method}
@@ -149,7 +152,7 @@ def _watch(run_dir: Path, setting: str, method: str, seed: int, episodes: int, o
     check_writable(out.parent, "--out folder")
     task = load_tasks()[saved.meta["task"]]
     physics = {**task.physics, **saved.meta["setting"]["physics"]}
-    frames = GifWriter(1.0 / physics.get("tau", PHYSICS["tau"][0]) if task.env == "cartpole" else PLE_FPS)  # real time
+    frames = GifWriter(task.kind.frame_rate(physics))  # real time: CartPole 1 / tau, the PLE games' 30 fps
     for k in range(episodes):
         ep = play(saved, k, episodes, frames)
         share = f", knowledge module decided {ep.knowledge_share:.0%} of the steps" if saved.guide == "switch" else ""

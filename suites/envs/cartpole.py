@@ -11,6 +11,8 @@ import math
 
 import gymnasium as gym
 
+from suites.envs.kind import EnvKind
+
 DEFAULT_POLE_LENGTH = 1.0  # full length in metres; gymnasium stores half of it as `length`
 DEFAULT_CART_MASS = 1.0  # kg
 # name -> (gymnasium's default, unit): the physics a task, a setting or the CLI may set
@@ -59,3 +61,18 @@ def set_physics(core, **physics) -> None:
     core.tau = values["tau"]
     core.total_mass = core.masspole + core.masscart
     core.polemass_length = core.masspole * core.length
+
+
+def _make(task, physics: dict) -> gym.Env:
+    return make_cartpole(**physics, max_episode_steps=task.max_episode_steps)
+
+
+def _frame_rate(physics: dict) -> float:
+    return 1.0 / physics.get("tau", PHYSICS["tau"][0])  # real time: one frame per Euler step
+
+
+#: CartPole: settable physics, a numpy-vectorised form, 1 a step up to the step limit, the batched
+#: noise evaluation, the "3 theta + theta_dot" controller and a trainable PPO expert (suites/experts).
+ENV = EnvKind(make=_make, physics=PHYSICS, vector="suites.envs.vector:vector_cartpole", return_cap_is_step_limit=True, noise=True,
+              controllers={"controller": "suites.experts:cartpole_controller"}, ppo_expert=True,
+              frame_rate=_frame_rate)

@@ -157,14 +157,21 @@ class VectorSparseReward:
         self.venv.close()
 
 
+def vector_cartpole(task, n: int, physics: dict) -> VectorCartPole:
+    """CartPole's vectorised form (its env kind's ``vector``): ``n`` copies at the task's step limit."""
+    return VectorCartPole(n, **physics, max_episode_steps=task.max_episode_steps)
+
+
 def make_vector_env(task, n: int, physics: dict | None = None, sparse_T: int | None = None,
                     sparse_flush: bool = False):
     """``n`` environments of a task (one per seed of a block), with the sparse-reward wrapper if asked."""
     physics = {**task.physics, **(physics or {})}
-    if task.env == "cartpole":
-        venv = VectorCartPole(n, **physics, max_episode_steps=task.max_episode_steps)
-    else:
-        from suites.envs import make_env
+    from suites.envs import env_kind, make_env
+    from suites.envs.kind import resolve
 
+    kind = env_kind(task.env)
+    if kind.vector is not None:  # a numpy-vectorised form (CartPole's: vector_cartpole)
+        venv = resolve(kind.vector)(task, n, physics)
+    else:
         venv = EnvList([make_env(task, physics) for _ in range(n)])
     return VectorSparseReward(venv, sparse_T, sparse_flush) if sparse_T else venv

@@ -34,7 +34,8 @@ from suites.analysis.claims.variants import with_variants
 from suites.analysis.per_seed import per_seed_table
 from suites.definition.claims import Claim, load_claims
 from suites.definition.registry import MAX_SEEDS, Suite, load_tasks, noise_setting_name
-from suites.execution.runner import LIMITS, RunError, execute, plan
+from suites.execution.plan import LIMITS, RunError, plan
+from suites.execution.runner import execute
 from suites.store import runs
 
 DEFAULT_MAX_SEEDS = 30

@@ -23,6 +23,7 @@ from suites.definition.registry import Method, Task
 from suites.envs import make_env
 from suites.execution.demos import SHORT_EPISODE, SampledExpert, collect, collect_training
 from suites.experts import load_expert
+from suites.experts.noisy import NoisyExpert
 from suites.store import demos as demo_files
 from suites.store.knowledge import load_knowledge, save_knowledge
 
@@ -48,19 +49,6 @@ def demo_expectation(task: Task, physics: dict, expert: str, n_pairs: int, epsil
     if protocol != "greedy":
         expect["protocol"] = protocol
     return expect
-
-
-class NoisyExpert:
-    """The expert, but with probability ``epsilon`` a uniformly random action (the one recorded): a
-    weaker demonstrator with the same state distribution early on. Its draws come from ``seed``."""
-
-    def __init__(self, policy, n_actions: int, epsilon: float, seed: int):
-        self.policy, self.n_actions, self.epsilon = policy, n_actions, epsilon
-        self.rng = np.random.default_rng([seed, 7])  # 7: this stream only, apart from the env's seed
-
-    def __call__(self, obs: np.ndarray) -> int:
-        explore, action = self.rng.random(), int(self.rng.integers(self.n_actions))
-        return action if explore < self.epsilon else int(self.policy(obs))
 
 
 def build_demos(task: Task, physics: dict, out_dir: Path, n_pairs: int | None = None, expert: str | None = None,

@@ -33,7 +33,12 @@ from suites.execution.artifacts import DEMO_SEED, _features, collect_demos, demo
 from suites.locations import PUBLISHED
 from suites.store.runs import atomic_write_bytes
 
-TASKS = ("cartpole", "catcher", "flappybird")
+
+def paper_tasks() -> tuple[str, ...]:
+    """The study's default tasks: those whose NIW table the paper printed (``paper_niw``), variants left out."""
+    return tuple(name for name, task in load_tasks().items() if task.paper_niw and not task.variant_of)
+
+
 # (protocol, expert epsilon); each at the task's pairs and at PAIRS_FACTOR times them
 PROTOCOLS = (("greedy", 0.0), ("greedy", 0.2), ("sampled", 0.0), ("short", 0.0), ("training", 0.0))
 PAIRS_FACTOR = 9
@@ -86,10 +91,11 @@ def summary(frame: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def run_study(tasks=TASKS, seeds: int = 5, log=print) -> pd.DataFrame:
+def run_study(tasks=None, seeds: int = 5, log=print) -> pd.DataFrame:
+    """The study's rows for ``tasks`` (default: :func:`paper_tasks`)."""
     loaded = load_tasks()
     rows = []
-    for name in tasks:
+    for name in tasks or paper_tasks():
         task = loaded[name]
         for protocol, epsilon in PROTOCOLS:
             if protocol == "sampled" and task.expert == "controller":

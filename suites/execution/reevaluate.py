@@ -78,7 +78,7 @@ def noise_protocol(saved: SavedPolicy, smoke: bool) -> tuple[list[float], int]:
     return list(reference.noise), rollouts
 
 
-def _row(saved: SavedPolicy, setting: str, k: int, env_steps: int, length: int, true_return: float,
+def _row(saved: SavedPolicy, env: str, setting: str, k: int, env_steps: int, length: int, true_return: float,
          agent_return: float, share: float, wall: float, physics: dict | None = None, phi: float = 0.0) -> dict:
     """One record; its setting columns are the MDP it ran in (``physics`` changed) and its Phi."""
     meta = saved.meta
@@ -87,7 +87,7 @@ def _row(saved: SavedPolicy, setting: str, k: int, env_steps: int, length: int, 
             "after_episode": meta["after_episode"], "episode": k + 1, "env_steps": int(env_steps),
             "length": int(length), "true_return": float(true_return), "agent_return": float(agent_return),
             "knowledge_share": float(share), "wall_time": wall,
-            **setting_columns(mdp, "cartpole"), "noise_phi": float(phi)}
+            **setting_columns(mdp, env), "noise_phi": float(phi)}
 
 
 def physics_rows(saved: SavedPolicy, task, physics: dict) -> list[dict]:
@@ -100,7 +100,7 @@ def physics_rows(saved: SavedPolicy, task, physics: dict) -> list[dict]:
     result = greedy_episodes(saved.decide_batch, venv, seeds)
     wall = time.perf_counter() - began
     name = f"{saved.setting}@{physics_label(physics)}"
-    return [_row(saved, name, k, saved.meta["env_steps"], result["length"][k], result["true_return"][k],
+    return [_row(saved, task.env, name, k, saved.meta["env_steps"], result["length"][k], result["true_return"][k],
                  result["agent_return"][k], result["knowledge_share"][k], wall, physics=physics)
             for k in range(len(seeds))]
 
@@ -117,7 +117,7 @@ def noise_rows(saved: SavedPolicy, task, phis: list[float], smoke: bool) -> list
         steps = lengths.cumsum()
         wall = time.perf_counter() - began
         name = f"{saved.setting}@{noise_label(phi)}"
-        rows += [_row(saved, name, i, steps[i], lengths[i], returns[i], returns[i], math.nan, wall, phi=phi)
+        rows += [_row(saved, task.env, name, i, steps[i], lengths[i], returns[i], returns[i], math.nan, wall, phi=phi)
                  for i in range(len(returns))]
     envs.close()
     return rows
@@ -155,7 +155,8 @@ def _reevaluate(run_dir: Path, physics: dict | None, noise: list[float] | None, 
                           "saved, or of fixed policies only)")
     tasks = load_tasks()
     metas = {path: read_meta(path) for path in files}
-    cartpole = [path for path, meta in metas.items() if tasks[meta["task"]].env == "cartpole"]
+    # the policies of env kinds with physics to change and the batched noise evaluation (CartPole's)
+    cartpole = [path for path, meta in metas.items() if (kind := tasks[meta["task"]].kind).physics and kind.noise]
     others = sorted({meta["setting"]["name"] for path, meta in metas.items() if path not in cartpole})
     if not cartpole:
         raise RunDirError(f"{run_dir}: no saved CartPole policy (noise and physics re-evaluations are CartPole's); "

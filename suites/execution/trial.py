@@ -17,33 +17,26 @@ evaluation rows whose setting is ``<name>_phi<Phi>``. The row kinds: ``suites.st
 
 from __future__ import annotations
 
-import fcntl
 import math
 import os
 import platform
 import tempfile
 import time
 import traceback
-from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from rlbnk_baselines.expert import evaluate
 from rlbnk_baselines.mlp import set_torch_threads
 from rlbnk.knowledge import SeedKnowledge
-from rlbnk.policies import knowledge_actions, make_guide
+from suites import learners
 from suites.definition import protocol
 from suites.definition.protocol import EVAL_EPISODES, FINAL_EPISODES
 from suites.definition.plugins import is_plugin
-from suites.definition.registry import Method, Setting, config_class, load_tasks, noise_setting_name
+from suites.definition.registry import Method, Setting, load_tasks, noise_setting_name
 from suites.envs.vector import make_vector_env
-from suites.envs.wrappers import sparsify
 from suites.execution import channel
-from suites.execution.artifacts import NoisyExpert, key_of
+from suites.execution.artifacts import key_of
 from suites.execution.evaluation import greedy_episodes, make_vector_cartpole, noisy_returns
-from suites.experts import load_expert
 from suites.store import demos as demo_files
 from suites.store import policies, runs
 from suites.store.knowledge import load_knowledge
@@ -114,7 +107,7 @@ def make_spec(run_dir: Path, suite: str, setting: Setting, method: Method, seeds
         "knowledge_path": None if knowledge_path is None else str(knowledge_path),
         **({"seed_artifacts": own} if own else {}),
         "cache_dir": str(cache_dir or Path(run_dir) / "artifacts"),
-        "calibrate": calibrate,  # time suites.execution.calibration before and after (the gate's speed check)
+        "calibrate": calibrate,  # time suites.execution.speed_unit before and after (the gate's speed check)
     }
 
 
@@ -135,90 +128,6 @@ def training_env(spec: dict, task, rows: int | None = None):
                            setting["sparse_flush"])
 
 
-@contextmanager
-def _locked(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
-def _code_hash() -> str:
-    """The learner's and the environments' source: a cached pre-training is reused only by the code
-    that made it."""
-    import hashlib
-
-    import rlbnk_baselines.configs
-    import rlbnk_baselines.mlp
-    import rlbnk_baselines.ppo
-    import rlbnk_baselines.vector_env
-    import suites.envs.vector
-
-    digest = hashlib.sha256()
-    for module in (rlbnk_baselines.ppo, rlbnk_baselines.configs, rlbnk_baselines.mlp, rlbnk_baselines.vector_env,
-                   suites.envs.vector):
-        digest.update(Path(module.__file__).read_bytes())
-    return digest.hexdigest()[:12]
-
-
-def pretrained_name(spec: dict, task, seed: int) -> str:
-    """Where seed ``seed``'s pre-training sits in the cache folder, ``pretrained/ppo-<key>.npz``: the
-    key hashes its inputs and the code."""
-    method, setting = spec["method"], spec["setting"]
-    inputs = (task.name, setting["source_physics"], spec["params"], method["pretrain_episodes"], seed, _code_hash())
-    if setting.get("obs_norm", "none") != "none":  # absent when raw, so earlier caches stay valid
-        inputs += (setting["obs_norm"],)
-    return f"pretrained/ppo-{key_of('pretrain', *inputs)}.npz"
-
-
-def pretrained_states(spec: dict, task, made=lambda name, data: None) -> list[dict]:
-    """PPO trained in the source MDP, once per (inputs, seed, code), in the cache shared across runs;
-    one state per seed of the block, the missing ones trained together (each given to ``made``, with
-    its name in the cache, for a driver whose cache folder this worker cannot reach).
-
-    Settings that share a source MDP (pole length and cart mass both start from the default
-    CartPole) and later runs or resumed runs load them instead of training again. Each seed's file
-    is locked while it is made (in seed order, so two blocks never wait on each other in a cycle).
-    """
-    method, setting, seeds = spec["method"], spec["setting"], spec["seeds"]
-    paths = {seed: Path(spec["cache_dir"]) / pretrained_name(spec, task, seed) for seed in seeds}
-    with ExitStack() as stack:
-        for seed in seeds:
-            stack.enter_context(_locked(paths[seed].with_suffix(".lock")))
-        missing = [seed for seed in seeds if not paths[seed].exists()]
-        if missing:
-            from rlbnk_baselines.ppo import PPO, PPOConfig
-
-            agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), missing,
-                        obs_scale=obs_scale(spec, task))
-            source = make_vector_env(task, len(missing), setting["source_physics"])
-            for _ in agent.learn(source, method["pretrain_episodes"]):
-                pass
-            for seed, state in zip(missing, agent.state_dict()):
-                tmp = paths[seed].with_suffix(f".tmp{os.getpid()}.npz")
-                np.savez(tmp, **state)
-                os.replace(tmp, paths[seed])
-                made(pretrained_name(spec, task, seed), paths[seed].read_bytes())
-        states = []
-        for seed in seeds:
-            with np.load(paths[seed]) as data:
-                states.append({k: data[k][()] if data[k].ndim == 0 else data[k].copy() for k in data.files})
-        return states
-
-
-class _Rows:
-    """Fixed policies as one batched act over the block's rows: row i acts with ``policies[i]``."""
-
-    def __init__(self, policies: list):
-        self.policies = policies
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return np.array([int(policy(o)) for policy, o in zip(self.policies, obs)])
-
-
 def block_knowledge(spec: dict):
     """The block's knowledge module (None if its method has none); with one per seed a
     :class:`rlbnk.knowledge.SeedKnowledge` of them, in the block's seed order."""
@@ -232,57 +141,21 @@ def block_knowledge(spec: dict):
 
 
 def learner_records(spec: dict, task, knowledge, made=lambda name, data: None):
-    """(phase, episodes per seed, iterator of (seed index, EpisodeRecord), policy_of(i) or None).
+    """(phase, episodes per seed, iterator of (seed index, EpisodeRecord), policy_of(i) or None) of the
+    block's learner (:mod:`suites.learners`; a plug-in: :mod:`suites.execution.plugin`).
 
     ``policy_of(i)`` gives seed i's trained or fixed policy (``act_batch``; a learner's also
     ``decide_batch``) as of the episode just yielded, for the checkpoint and noise evaluations."""
-    method, seeds = spec["method"], spec["seeds"]
-    learner = method["learner"]
-    if is_plugin(learner):  # a user's learner (suites.definition.plugins): one seed, one gymnasium env
+    seeds, name = spec["seeds"], spec["method"]["learner"]
+    if is_plugin(name):  # a user's learner (suites.definition.plugins): one seed, one gymnasium env
         from suites.execution.plugin import plugin_records
 
         return plugin_records(spec, task, knowledge)
-    env = training_env(spec, task)
-    scale = obs_scale(spec, task)
-    if learner in ("ppo", "ppo_finetune"):
-        from rlbnk_baselines.ppo import PPO, PPOConfig  # the learners, here: the planner imports this module too
-
-        agent = PPO(task.obs_dim, task.n_actions, PPOConfig(**spec["params"]), seeds,
-                    make_guide(spec["method"]["guide"], knowledge, spec["method"]["threshold"]),
-                    obs_scale=scale)
-        if learner == "ppo_finetune":
-            agent.load_state_dict(pretrained_states(spec, task, made))
-        return "train", spec["episodes"], agent.learn(env, spec["episodes"]), agent.policy
-    if learner == "dqfd":
-        from rlbnk_baselines.dqfd import DQfD
-
-        if len({artifact_path(spec, seed, "demos") for seed in seeds}) != 1:
-            raise ValueError("a DQfD block replays one demonstration set: seeds with their own run one per block")
-        demos = demo_files.load(artifact_path(spec, seeds[0], "demos"))
-        if spec["setting"]["sparse_T"]:  # replayed demonstrations carry the reward the agent would see
-            demos.rewards = sparsify(demos.rewards, demos.terminated | demos.truncated, spec["setting"]["sparse_T"],
-                                     spec["setting"]["sparse_flush"]).astype(np.float32)
-        agent = DQfD(task.obs_dim, task.n_actions, config_class("dqfd")(**spec["params"]), seeds, demos,
-                     obs_scale=scale)
-        return "train", spec["episodes"], agent.learn(env, spec["episodes"]), agent.policy
-    eval_seeds = [EVAL_SEED_OFFSET + seed for seed in seeds]
-    episodes = method["eval_episodes"]
-    if learner == "bc":
-        from rlbnk_baselines.bc import stacked_act, train_bc
-
-        policies = [train_bc(demo_files.load(artifact_path(spec, seed, "demos")), task.n_actions,
-                             config_class("bc")(**spec["params"]), seed, obs_scale=scale)
-                    for seed in seeds]
-        return "eval", episodes, evaluate(stacked_act(policies), env, episodes, eval_seeds), policies.__getitem__
-    if learner == "expert":  # the demonstrator itself, its random actions included
-        policy, _ = load_expert(task.env, spec["setting"].get("expert") or task.expert)
-        epsilon = spec["setting"].get("expert_epsilon", 0.0)
-        policies = [NoisyExpert(policy, task.n_actions, epsilon, s) if epsilon else policy for s in eval_seeds]
-        return "eval", episodes, evaluate(_Rows(policies), env, episodes, eval_seeds), None
-    if learner == "knowledge":
-        return "eval", episodes, evaluate(lambda obs: knowledge_actions(knowledge, obs), env, episodes, eval_seeds,
-                                          knowledge_share=1.0), None
-    raise ValueError(f"unknown learner {learner!r}")
+    paths = {seed: artifact_path(spec, seed, "demos") for seed in seeds}
+    block = learners.Block(spec, task, knowledge, training_env(spec, task), obs_scale(spec, task),
+                           [EVAL_SEED_OFFSET + seed for seed in seeds], lambda seed: demo_files.load(paths[seed]),
+                           lambda: len(set(paths.values())), made, key_of)
+    return tuple(learners.get(name).records(block))
 
 
 def checkpoint_rows(spec: dict, seed: int, policy, venv, after: dict) -> list[dict]:
@@ -379,7 +252,7 @@ def _run_block(spec: dict, outbox, scratch: Path, began: float) -> dict:
     info = worker_info()
     info["block"] = spec["trial_id"]
     if spec.get("calibrate"):
-        from suites.execution.calibration import calibrate
+        from suites.execution.speed_unit import calibrate
 
         timed = time.perf_counter()
         info["calibration_before"] = calibrate()
@@ -399,7 +272,7 @@ def _run_block(spec: dict, outbox, scratch: Path, began: float) -> dict:
         made = lambda name, data: outbox.send(channel.cache_message(name, data))  # noqa: E731
         phase, episodes, records, policy_of = learner_records(spec, task, knowledge, made)
         # before the learner's clock starts (EpisodeRecord.wall_time): BC's fit, PPO-finetune's
-        # pre-training, loading; the estimate's block is this plus that clock (suites.execution.rates)
+        # pre-training, loading; the estimate's block is this plus that clock (suites.execution.estimate.rates)
         info["set_up_s"] = round(time.perf_counter() - began, 3)
         learns = phase == "train"
         evaluated = set(protocol.checkpoints(episodes)) if learns else set()

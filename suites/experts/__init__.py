@@ -19,7 +19,6 @@ from typing import Callable
 import numpy as np
 
 from rlbnk_baselines.mlp import NumpyMLP
-from suites.experts.ple import catcher_controller, flappybird_controller
 from suites.locations import EXPERTS_DIR
 
 HERE = EXPERTS_DIR
@@ -30,11 +29,16 @@ def cartpole_controller(obs: np.ndarray) -> int:
     return 1 if 3.0 * obs[2] + obs[3] > 0 else 0
 
 
-CONTROLLERS: dict[str, dict[str, Policy]] = {
-    "cartpole": {"controller": cartpole_controller},
-    "catcher": {"controller": catcher_controller},  # suites/experts/ple.py
-    "flappybird": {"controller": flappybird_controller},
-}
+def controllers(env: str) -> dict[str, str]:
+    """An env's controllers, name -> "module:function", as its env kind declares them (suites/envs/<env>.py:
+    CartPole's is :func:`cartpole_controller`, the PLE games' are in suites/experts/ple.py); {} for an
+    unknown env."""
+    from suites.envs.kind import UnknownEnvError, env_kind
+
+    try:
+        return dict(env_kind(env).controllers)
+    except UnknownEnvError:
+        return {}
 
 
 def weights_path(task: str, kind: str) -> Path:
@@ -59,15 +63,18 @@ def save_trained(path: Path, net: NumpyMLP, meta: dict) -> None:
 
 
 def available(task: str) -> list[str]:
-    kinds = list(CONTROLLERS.get(task, {}))
+    kinds = list(controllers(task))
     kinds += sorted(p.stem.split("-", 1)[1] for p in HERE.glob(f"{task}-*.npz"))
     return kinds
 
 
 def load_expert(task: str, kind: str) -> tuple[Policy, dict]:
     """The expert policy and a description of it (recorded in demonstration metadata)."""
-    if kind in CONTROLLERS.get(task, {}):
-        return CONTROLLERS[task][kind], {"kind": kind, "task": task}
+    declared = controllers(task)
+    if kind in declared:
+        from suites.envs.kind import resolve
+
+        return resolve(declared[kind]), {"kind": kind, "task": task}
     path = weights_path(task, kind)
     if not path.exists():
         raise ValueError(f"no expert {kind!r} for task {task!r}; available: {', '.join(available(task)) or 'none'}")

@@ -30,7 +30,7 @@ def main_runs(published: Path) -> dict[str, Path]:
 
 def measured_files(published: Path) -> dict[str, str]:
     """{path under suites/measured/: text}."""
-    from suites.execution.rates import published_timings
+    from suites.execution.estimate.rates import published_timings
 
     files = {}
     timings = published_timings(published) if published.is_dir() else None

@@ -95,7 +95,7 @@ def all_claims_table(published: Path) -> list[str]:
 def rates_block(published: Path) -> str:
     """docs/performance.md's block: per CPU identity, each kind's env steps/s per block of S seeds in the
     published runs' block clocks (learning seconds), which the dry-run's estimate reads on that CPU."""
-    from suites.execution.rates import measured_points, published_timings
+    from suites.execution.estimate.rates import measured_points, published_timings
 
     timings = published_timings(published)
     if timings.empty:
@@ -112,15 +112,14 @@ def rates_block(published: Path) -> str:
     return "\n".join(lines)
 
 
-PAPER_TABLES = {"cartpole": "Table 2", "catcher": "Table 3", "flappybird": "Table 4"}
-
-
 def protocols_block(published: Path) -> str:
     """docs/choices.md's block: per task, the NIW table each demonstration protocol gives (the run's
     demonstration seed) beside the paper's, the thresholds it picks, and its distance to the paper's
     over the study's seeds (``python -m suites demos-study``)."""
+    from suites.definition.registry import load_tasks
     from suites.execution.protocol_study import summary
 
+    paper_tables = {name: task.paper_table for name, task in load_tasks().items()}  # tasks.toml's paper_table
     folder = published / "demo-protocols"
     if not (folder / "niw.csv").exists():
         return "Not measured yet (`python -m suites demos-study`).\n"
@@ -140,7 +139,7 @@ def protocols_block(published: Path) -> str:
         first = rows[(rows["protocol"] == rows["protocol"].iloc[0]) & (rows["pairs"] == rows["pairs"].iloc[0])
                      & (rows["epsilon"] == rows["epsilon"].iloc[0])]
         head = [f"{f} ({', '.join(f'{d:g}' for d in first.loc[first['feature'] == f, 'delta'])})" for f in feats]
-        lines += [f"{task} (the paper's {PAPER_TABLES.get(task, 'table')}):", "",
+        lines += [f"{task} (the paper's {paper_tables.get(task) or 'table'}):", "",
                   "| demonstrations | " + " | ".join(head) + " | thresholds | distance | agree |",
                   "|---|" + "---|" * (len(feats) + 3)]
 

@@ -5,13 +5,10 @@ A file holds the seed's network weights and, as JSON in ``meta``, what rebuilds 
 from it: the method (name, learner, guide, switch threshold), the learner's params, the task, the
 setting (its MDP), the observation scaling, the environment seeds of its final greedy checkpoint and
 the knowledge module it used, referenced by file name in the run's ``artifacts/`` and sha256 (never
-copied). Weights per kind:
+copied). The weights are each learner's format (``Learner.policy_arrays`` and ``rebuild`` in
+:mod:`suites.learners`; ``kind`` names the learner: ``ppo`` for PPO, RLBNK-concat, RLBNK-switch and
+PPO-finetune, ``dqfd``, ``bc``), or:
 
-- ``ppo`` (PPO, RLBNK-concat, RLBNK-switch, PPO-finetune): the seed's whole PPO state
-  (``rlbnk_baselines.ppo.PPO.state_dict``: parameters, Adam moments, return statistics), so training could
-  go on from it;
-- ``dqfd``: the Q-network, as one float32 vector in torch's ``parameters_to_vector`` order;
-- ``bc``: the classifier's six float64 arrays (``rlbnk_baselines.mlp.NumpyMLP``);
 - ``plugin``: the file a learner plug-in's ``save(path)`` wrote, as bytes (``plugin_file``); rebuilt
   by constructing the plug-in (the run's own tasks and methods in effect) and giving it to ``load``.
 
@@ -24,18 +21,17 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from suites import learners
 from suites.store.knowledge import load_knowledge
 from suites.store.runs import RunDirError, artifact_path, atomic_write_bytes, definitions_of
 
 POLICY_FORMAT = 1
 FOLDER = "policies"
-PPO_STATE = ("theta", "adam_m", "adam_v", "adam_t", "return_mean", "return_std", "updates")
 
 
 class PolicyFileError(RunDirError):
@@ -51,29 +47,12 @@ def _sha256(path: Path) -> str:
 
 
 def _kind_and_arrays(policy) -> tuple[str | None, dict, dict]:
-    """(kind, weight arrays, shape facts) of a trained policy object, read without changing it; kind
-    None for a policy of another class."""
-    from rlbnk_baselines.bc import BCPolicy
-    from rlbnk_baselines.dqfd import GreedyPolicy as DQfDGreedy
-    from rlbnk_baselines.ppo import GreedyPolicy as PPOGreedy
-
-    if isinstance(policy, PPOGreedy):
-        agent = policy.agent
-        state = agent.state_dict()[policy.i]
-        extra = agent.guide.extra_dim if agent.guide is not None else 0
-        return "ppo", state, {"obs_dim": agent.in_dim - extra, "n_actions": agent.n_actions,
-                              "obs_scale": agent.obs_scale}
-    if isinstance(policy, DQfDGreedy):
-        agent = policy.agent
-        q_net = agent.layout.to_torch(agent.nets.theta[policy.i])
-        return "dqfd", {"q_net": q_net}, {"obs_dim": agent.obs_dim, "n_actions": agent.n_actions,
-                                          "obs_scale": agent.obs_scale}
-    if isinstance(policy, BCPolicy):
-        arrays = {f"w{k}": w for k, w in enumerate(policy.net.weights)}
-        return "bc", arrays, {"obs_dim": int(policy.net.weights[0].shape[0]), "n_actions": policy.n_actions,
-                              "obs_scale": policy.obs_scale,
-                              "bc": {"train_accuracy": policy.train_accuracy, "heldout_accuracy": policy.heldout_accuracy,
-                                     "epochs": policy.epochs, "best_epoch": policy.best_epoch}}
+    """(kind, weight arrays, shape facts) of a trained policy object, read without changing it: the
+    kind is the learner (:mod:`suites.learners`) whose format claims it; None for a policy no format knows."""
+    for name in learners.names():
+        claims = learners.get(name).policy_arrays
+        if claims is not None and (got := claims(policy)) is not None:
+            return name, *got
     if hasattr(policy, "saved_bytes"):  # a learner plug-in (suites.definition.plugins.PluginPolicy)
         data = np.frombuffer(policy.saved_bytes(), dtype=np.uint8)
         return "plugin", {"plugin_file": data}, {"n_actions": policy.n_actions, "obs_scale": None}
@@ -189,39 +168,10 @@ def load_policy(path: Path, run_dir: Path | None = None) -> SavedPolicy:
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files if k != "meta"}
     kind = meta["kind"]
-    if kind == "ppo":
-        from rlbnk_baselines.ppo import PPO, PPOConfig
-        from rlbnk.policies import make_guide
-
-        agent = PPO(meta["obs_dim"], meta["n_actions"], PPOConfig(**meta["params"]), [meta["seed"]],
-                    make_guide(meta["method"]["guide"], _knowledge(meta, run_dir, path), meta["method"]["threshold"]),
-                    obs_scale=scale)
-        agent.load_state_dict([{k: arrays[k][()] if arrays[k].ndim == 0 else arrays[k] for k in PPO_STATE}])
-        policy = agent.policy(0)
-    elif kind == "dqfd":
-        from rlbnk_baselines.dqfd import DQfD, DQfDConfig
-
-        agent = DQfD(meta["obs_dim"], meta["n_actions"], DQfDConfig(**meta["params"]), [meta["seed"]], None,
-                     obs_scale=scale)
-        layout = agent.layout
-        zeros = np.zeros(layout.size, dtype=np.float32)
-        # load_state_dict wants a whole state: the Q-network, and an untouched target and Adam state
-        agent.load_state_dict([{"q_net": layout.module(layout.from_torch(arrays["q_net"])).state_dict(),
-                                "target": arrays["q_net"], "adam_m": zeros, "adam_v": zeros, "adam_t": 0,
-                                "updates": 0, "pretrained": True}])
-        policy = agent.policy(0)
-    elif kind == "bc":
-        from rlbnk_baselines.bc import BCPolicy
-        from rlbnk_baselines.mlp import NumpyMLP
-
-        facts = meta["bc"]
-        policy = BCPolicy(net=NumpyMLP([arrays[f"w{k}"] for k in range(6)]), n_actions=meta["n_actions"],
-                          train_accuracy=facts["train_accuracy"], heldout_accuracy=facts["heldout_accuracy"],
-                          train_loss=math.nan, heldout_loss=math.nan, epochs=facts["epochs"],
-                          best_epoch=facts["best_epoch"], heldout_index=np.zeros(0, dtype=np.int64),
-                          obs_scale=scale)
-    elif kind == "plugin":
+    if kind == "plugin":
         policy = _plugin_policy(meta, arrays["plugin_file"].tobytes(), run_dir, path)
+    elif kind in learners.names() and learners.get(kind).rebuild is not None:
+        policy = learners.get(kind).rebuild(meta, arrays, lambda: _knowledge(meta, run_dir, path), scale)
     else:
         raise PolicyFileError(f"{path}: unknown policy kind {kind!r}")
     return SavedPolicy(meta, policy, path)

@@ -189,13 +189,17 @@ def combine(run_dir: Path) -> pd.DataFrame:
 
 def setting_columns(setting: dict, env: str) -> dict[str, float]:
     """The setting columns of a (manifest or trial-spec) setting's own rows; ``noise_phi`` is 0 here
-    (its noise rows set their Phi). ``env``: the task's environment (physics only for CartPole)."""
-    from suites.envs.cartpole import PHYSICS
+    (its noise rows set their Phi). ``env``: the task's environment: the physics columns are filled
+    for an env kind with physics (CartPole: its defaults, then the setting's), NaN for the others."""
+    from suites.envs.kind import UnknownEnvError, env_kind
 
-    physics = {name: default for name, (default, _) in PHYSICS.items()} | (setting.get("physics") or {})
-    cartpole = env == "cartpole"
+    try:
+        defaults = env_kind(env).physics if env else {}
+    except UnknownEnvError:
+        defaults = {}
+    physics = {name: default for name, (default, _) in defaults.items()} | (setting.get("physics") or {})
     return {"reward_T": float(setting["sparse_T"]) if setting.get("sparse_T") else math.nan, "noise_phi": 0.0,
-            **{name: float(physics[name]) if cartpole else math.nan for name in PHYSICS_COLUMNS}}
+            **{name: float(physics[name]) if defaults and name in physics else math.nan for name in PHYSICS_COLUMNS}}
 
 
 def with_setting_columns(frame: pd.DataFrame, manifest: dict | None) -> pd.DataFrame:

@@ -22,12 +22,13 @@ import pandas as pd
 from suites.analysis.claims.conditions import demo_protocol_of
 from suites.analysis.claims.evaluate import evaluate_claims
 from suites.analysis.claims.variants import with_variants
+from suites.definition.roles import figure7_setting
 
 # in the order a column's name lists them; what differs from the defaults names the column
 FIELDS = ("episode_limit", "budget", "demo_protocol", "demonstrator", "demo_pairs", "demos", "thresholds",
           "switch_threshold")
 DEMO_FIELDS = ("demo_protocol", "demonstrator", "demo_pairs", "demos")
-BASE = "cartpole"
+BASE = figure7_setting()  # suites/config/roles.toml: the Figure 7(a) setting, named like its task
 
 
 def figure7_claims(claims: list) -> list:

@@ -25,7 +25,7 @@ def stand_ins(settings: list[dict]) -> dict[str, list[dict]]:
 
 def _scale(task, tasks) -> float:
     base = tasks.get(task.variant_of) if task.variant_of else None
-    if base is None or task.env != "cartpole":
+    if base is None or not task.kind.return_cap_is_step_limit:  # a return in steps (CartPole's) scales
         return 1.0
     return task.max_episode_steps / base.max_episode_steps
 

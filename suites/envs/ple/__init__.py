@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from suites.envs.ple._game import FPS
 from suites.envs.ple._rect import DEFAULT_REWARDS, round_half_away
 from suites.envs.ple.catcher import Catcher
 from suites.envs.ple.flappybird import FlappyBird
@@ -23,6 +24,7 @@ __all__ = [
     "ENV_IDS",
     "Catcher",
     "FlappyBird",
+    "make_game",
     "register_envs",
     "round_half_away",
 ]
@@ -32,6 +34,19 @@ ENV_IDS = {
     "PLE-Catcher-v0": "suites.envs.ple.catcher:Catcher",
     "PLE-FlappyBird-v0": "suites.envs.ple.flappybird:FlappyBird",
 }
+
+
+def make_game(game: type, task, physics: dict) -> gym.Env:
+    """A task's game (an env kind's ``make``: suites/envs/catcher.py, suites/envs/flappybird.py)."""
+    if physics:
+        raise ValueError(f"task {task.name!r}: the PLE games take no physics, got {physics}")
+    # The PLE classes truncate themselves after max_steps (truncated=True, like TimeLimit).
+    return game(max_steps=task.max_episode_steps, **task.env_kwargs)
+
+
+def frame_rate(physics: dict) -> float:
+    """Real-time playback: PLE's frame rate."""
+    return FPS
 
 
 def register_envs() -> None:

@@ -82,7 +82,7 @@ def order(costs: Sequence[float]) -> list[int]:
 
 
 def block_sizes(n: int, k: int) -> list[int]:
-    """``n`` seeds in ``k`` blocks of near-equal size, in order (13 in 2: 7 + 6; ``runner.blocks``)."""
+    """``n`` seeds in ``k`` blocks of near-equal size, in order (13 in 2: 7 + 6; ``plan.blocks``)."""
     bounds = [round(j * n / k) for j in range(k + 1)]
     return [b - a for a, b in zip(bounds, bounds[1:])]
 

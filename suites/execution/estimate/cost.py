@@ -3,7 +3,7 @@
 seconds = sum over the block's seeds of (episodes x mean episode length) / rate(kind, seeds per
 block), plus a learner's greedy checkpoints (EVAL_EPISODES episodes of the same mean length each, at
 the measured checkpoint rate), PPO-finetune's pre-training, the noise rollouts, and BC's fit on the
-demonstrations. Rates and episode lengths are measured (:mod:`suites.execution.rates`: this
+demonstrations. Rates and episode lengths are measured (:mod:`suites.execution.estimate.rates`: this
 machine's calibration, else a published run, else the fallback table); a method or task no
 measurement knows counts half the step limit, and a learner plug-in PPO's rate (the example,
 examples/my_method, stepped 1,318 env steps/s beside PPO's 999 for one seed in 200 CartPole
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from suites.definition.protocol import EVAL_EPISODES, checkpoints
 from suites.definition.registry import load_tasks
-from suites.execution import rates as measured
+from suites.execution.estimate import rates as measured
 
 NOISE_STEPS_PER_ROLLOUT = 300  # a noisy CartPole episode's steps, about (the noise suite's records)
 NOISE_STEPS_PER_S = 2_000_000  # batched noise rollouts where no run measured them: 500 CartPoles per forward

@@ -3,7 +3,7 @@ a run's start-up, from measured records only.
 
 Where they come from, first found first (:func:`current`):
 
-1. ``suites calibrate`` (:mod:`suites.execution.timing`): each learner timed on this machine at a few
+1. ``suites calibrate`` (:mod:`suites.execution.estimate.calibrate`): each learner timed on this machine at a few
    S, kept in the cache folder (``<cache>/rates.json``). A short timing runs faster than a full
    block (DQfD's replay fills, episodes lengthen), so where a published run was made on the same
    CPU model its in-run speed at its S scales the calibrated curve.
@@ -47,16 +47,17 @@ FORMAT = 1  # of rates.json: bumped when its fields change, so an old file is no
 
 
 def kind(method) -> str:
-    """What sets a block's speed: the learner and, for PPO, the RLBNK guide it consults every step
-    (a plug-in counts as PPO, the fixed policies as "eval"). ``method``: a Method or a manifest dict."""
+    """What sets a block's speed: its learner's speed kind (``Learner.speed``) and, for a learner a guide
+    steers, the RLBNK guide it consults every step (a plug-in counts as PPO). ``method``: a Method or a
+    manifest dict."""
+    from suites import learners
+
     get = method.get if isinstance(method, dict) else lambda k: getattr(method, k)
-    learner = get("learner")
-    if ":" in learner:
+    if ":" in get("learner"):
         return "ppo"
-    if learner in ("ppo", "ppo_finetune"):
-        guide = get("guide")
-        return "ppo" if guide in (None, "", "none") else f"ppo_{guide}"
-    return "dqfd" if learner == "dqfd" else "eval"
+    guide = get("guide")
+    speed = learners.get(get("learner")).speed
+    return speed if guide in (None, "", "none") else f"{speed}_{guide}"
 
 
 def _base(name: str) -> str:
@@ -246,20 +247,29 @@ def published_timings(root: Path) -> pd.DataFrame:
 
 
 def measured_points(timings: pd.DataFrame) -> dict[str, dict[int, float]]:
-    """Kind -> {S: all its blocks' training steps / learning seconds}; "checkpoint" at EVAL_EPISODES rows."""
+    """Kind -> {S: training steps / learning seconds}; "checkpoint" at EVAL_EPISODES rows.
+
+    Each run's blocks are pooled, and of several runs the fastest counts: another process on the
+    CPUs only ever slows a block, so a run made beside other work (its timings are still its own)
+    would make the estimate of an idle machine too long, and the fastest run is the closest to one."""
     from suites.definition.protocol import EVAL_EPISODES
 
     out: dict[str, dict[int, float]] = {}
-    for by in (["kind"], ["kind", "task"]):  # a kind over all tasks, and in each task ("dqfd@catcher")
-        for keys, rows in timings.groupby([*by, "seeds"]):
-            seconds = rows["learn_seconds"].sum()
-            if seconds > 0 and rows["env_steps"].sum() > 0:
-                out.setdefault("@".join(keys[:-1]), {})[int(keys[-1])] = float(rows["env_steps"].sum() / seconds)
-    for name, steps, seconds, at in (("checkpoint", "checkpoint_steps", "checkpoint_seconds", EVAL_EPISODES),
-                                     ("noise", "noise_steps", "noise_seconds", 1)):
-        timed = timings[timings[seconds] > 0]
-        if not timed.empty:
-            out[name] = {at: float(timed[steps].sum() / timed[seconds].sum())}
+
+    def keep(name: str, at: int, steps: float, seconds: float) -> None:
+        if seconds > 0 and steps > 0:
+            row = out.setdefault(name, {})
+            row[at] = max(row.get(at, 0.0), float(steps / seconds))
+
+    by_run = timings.groupby("run") if "run" in timings else [(None, timings)]
+    for _, run in by_run:
+        for by in (["kind"], ["kind", "task"]):  # a kind over all tasks, and in each task ("dqfd@catcher")
+            for keys, rows in run.groupby([*by, "seeds"]):
+                keep("@".join(keys[:-1]), int(keys[-1]), rows["env_steps"].sum(), rows["learn_seconds"].sum())
+        for name, steps, seconds, at in (("checkpoint", "checkpoint_steps", "checkpoint_seconds", EVAL_EPISODES),
+                                         ("noise", "noise_steps", "noise_seconds", 1)):
+            timed = run[run[seconds] > 0]
+            keep(name, at, timed[steps].sum(), timed[seconds].sum())
     return out
 
 
@@ -293,7 +303,7 @@ def start_up(timings: pd.DataFrame) -> float:
     """A run's seconds outside its blocks: its wall time minus its blocks' seconds list-scheduled on its
     CPUs (the median over published runs; 0 when none says). Runs whose blocks carry their set-up
     are preferred: in an older run's gap sit its blocks' set-ups too (BC's fits, for one)."""
-    from suites.execution.schedule import simulate
+    from suites.execution.estimate.schedule import simulate
 
     if "run" in timings and "set_up_seconds" in timings and timings["set_up_seconds"].notna().any():
         timings = timings[timings.groupby("run")["set_up_seconds"].transform(lambda s: s.notna().all())]

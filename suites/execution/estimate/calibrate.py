@@ -5,7 +5,7 @@ checkpoint, at a few seeds per block S, each through the learner's own code on C
 games' experts, and BC's fit per demonstration pair; about a minute in all. The same timings run at
 once on every CPU this process may use (one torch thread each), because a run keeps every core busy
 and a core beside busy ones is slower (memory traffic). The rates, medians over those copies, go to
-``<cache>/rates.json`` with the CPU's identity (``provenance.identity_key``; :mod:`suites.execution.rates`
+``<cache>/rates.json`` with the CPU's identity (``provenance.identity_key``; :mod:`suites.execution.estimate.rates`
 reads them only on a machine of the same identity).
 """
 
@@ -23,7 +23,6 @@ PPO_SEEDS = (1, 5, 10)
 DQFD_SEEDS = (1, 5, 10)
 GUIDE_SEEDS = 5  # a guide's cost is per step: one S, the rest from PPO's batching gain
 EVAL_SEEDS = (1, 10)
-PLE_TASKS = ("catcher", "flappybird")  # each game's own expert at max(EVAL_SEEDS) rows
 # steps per seed between updates, as in a run: at 500 the timing ran at half the in-run rate (4,238
 # against 8,038 env steps/s at S = 5), an update's fixed cost spread over a quarter of the steps
 PPO_UPDATE = 2_000
@@ -46,12 +45,15 @@ def _steps_per_s(stream, seeds: int, steps_per_seed: int, budget: float = BUDGET
 
 
 def _demos():
+    from suites.definition.registry import load_tasks
+    from suites.definition.roles import calibration
     from suites.envs.cartpole import make_cartpole
     from suites.execution.demos import collect
     from suites.experts import load_expert
 
-    policy, _ = load_expert("cartpole", "ppo")
-    return collect(policy, make_cartpole(), DEMO_PAIRS, 0, {"task": "cartpole"})
+    task = load_tasks()[calibration()["task"]]  # suites/config/roles.toml
+    policy, _ = load_expert(task.env, calibration()["expert"])
+    return collect(policy, make_cartpole(), DEMO_PAIRS, 0, {"task": task.name})
 
 
 def time_learners(_job: int = 0) -> dict:
@@ -66,6 +68,7 @@ def time_learners(_job: int = 0) -> dict:
     from rlbnk.policies import ConcatPolicy, SwitchPolicy
     from suites.definition.protocol import EVAL_EPISODES
     from suites.definition.registry import load_tasks
+    from suites.definition.roles import calibration
     from suites.envs.vector import VectorCartPole, make_vector_env
     from suites.execution.evaluation import greedy_episodes
     from suites.experts import load_expert
@@ -91,12 +94,12 @@ def time_learners(_job: int = 0) -> dict:
         agent = DQfD(4, 2, DQfDConfig(pretrain_steps=DQFD_PRETRAIN), seeds=list(range(s)), demos=demos)
         agent.pretrain()
         rates.setdefault("dqfd", {})[s] = _steps_per_s(agent.learn(VectorCartPole(s), 10**6), s, STEPS_PER_SEED["dqfd"])
-    expert, _ = load_expert("cartpole", "ppo")
-    for s in EVAL_SEEDS:
-        act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731 (one row at a time, as trial._Rows)
-        rates.setdefault("eval", {})[s] = _eval_rate(evaluate, act, VectorCartPole, s)
     tasks = load_tasks()
-    for name in PLE_TASKS:  # their experts are controllers in Python: FlappyBird's ran 2,935 env steps/s in a run
+    expert, _ = load_expert(tasks[calibration()["task"]].env, calibration()["expert"])
+    for s in EVAL_SEEDS:
+        act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731 (one row at a time, as suites.learners.expert.Rows)
+        rates.setdefault("eval", {})[s] = _eval_rate(evaluate, act, VectorCartPole, s)
+    for name in calibration()["eval_tasks"]:  # each game's own expert at max(EVAL_SEEDS) rows; their experts are controllers in Python: FlappyBird's ran 2,935 env steps/s in a run
         task = tasks[name]
         expert, _ = load_expert(task.env, task.expert)
         act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731

@@ -1,7 +1,7 @@
 """How good the estimate was: a finished run's block clocks and wall time against what the dry-run
 of the same plan on the same CPUs expects (``python -m suites calibrate --check RUN_DIR``).
 
-The rates are the ones the estimate uses now (:func:`suites.execution.rates.current`); if they came
+The rates are the ones the estimate uses now (:func:`suites.execution.estimate.rates.current`); if they came
 from this very run (it is the published one), the comparison only checks the model's arithmetic.
 """
 
@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from suites.execution import rates as measured
-from suites.execution.cost import estimate_seconds
+from suites.execution.estimate import rates as measured
+from suites.execution.estimate.cost import estimate_seconds
 from suites.execution.provenance import cpu_identity
-from suites.execution.schedule import order, simulate
+from suites.execution.estimate.schedule import order, simulate
 from suites.store.machines import identity_key, identity_label, run_identity
 from suites.store.runs import RunDirError, read_manifest
 
@@ -26,7 +26,7 @@ def _clock(seconds: float) -> str:
 
 def estimate_vs_measured(run_dir: Path, source: measured.Rates | None = None, shown: int = 12) -> str:
     from suites.definition.registry import extended, load_tasks, suite_named
-    from suites.execution.runner import blocks, plan
+    from suites.execution.plan import blocks, plan
 
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
