@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from rlbnk_baselines.adam import adam_step
 from rlbnk_baselines.configs import DQfDConfig
 from rlbnk_baselines.replay import Batch, PrioritizedReplay
 
@@ -226,22 +227,7 @@ class NumpyBackend:
     def adam_step(self, nets) -> None:
         """torch.optim.Adam's update (betas 0.9/0.999) of every seed, in place, each with its own step
         count; the same operations as the single-seed expression, in place into two scratch arrays."""
-        cfg = self.config
-        b1, b2 = 0.9, 0.999
         nets.adam_t += 1
-        g, m, v = nets.grad, nets.adam_m, nets.adam_v
-        tmp, tmp2 = nets.tmp
-        np.subtract(g, m, out=tmp)
-        tmp *= 1.0 - b1
-        m += tmp  # m += (1 - b1) * (g - m)
-        v *= b2
-        np.multiply(g, 1.0 - b2, out=tmp)
-        tmp *= g
-        v += tmp  # v = b2 * v + (1 - b2) * g * g
         step, bc2_sqrt = self._bias_corrections(nets.adam_t)
-        np.sqrt(v, out=tmp)
-        tmp /= bc2_sqrt
-        tmp += cfg.adam_eps  # sqrt(v) / sqrt(1 - b2**t) + eps
-        np.multiply(m, step, out=tmp2)
-        tmp2 /= tmp
-        nets.theta -= tmp2  # theta -= lr / (1 - b1**t) * m / denom
+        adam_step(nets.theta, nets.grad, nets.adam_m, nets.adam_v, step, bc2_sqrt, self.config.adam_eps, 0.9, 0.999,
+                  nets.tmp)

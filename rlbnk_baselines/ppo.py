@@ -47,7 +47,6 @@ the critic see; a guide still answers on the raw observation (RLBNK-concat's inp
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Iterator, Protocol, Sequence
 
@@ -55,6 +54,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from rlbnk_baselines.adam import adam_step
 from rlbnk_baselines.configs import PPOConfig  # noqa: F401 (re-exported: the learner's own config)
 from rlbnk_baselines.mlp import NumpyMLP, keep_freed_memory, mlp, set_torch_threads
 from rlbnk_baselines.obs_scale import ObsScale
@@ -453,12 +453,9 @@ class PPO:
         cfg = self.config
         self.adam_t[idx] += 1
         t = self.adam_t[idx].astype(np.float64)
-        m += (1.0 - cfg.beta1) * (grad - m)
-        v *= cfg.beta2
-        v += (1.0 - cfg.beta2) * grad * grad
         step = (cfg.lr / (1.0 - cfg.beta1 ** t)).astype(np.float32)[:, None]
         bc2_sqrt = np.sqrt(1.0 - cfg.beta2 ** t).astype(np.float32)[:, None]
-        theta -= step * m / (np.sqrt(v) / bc2_sqrt + np.float32(cfg.adam_eps))
+        adam_step(theta, grad, m, v, step, bc2_sqrt, cfg.adam_eps, cfg.beta1, cfg.beta2)
 
     # ----------------------------------------------------------------- persistence
     def state_dict(self) -> list[dict]:

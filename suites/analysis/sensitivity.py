@@ -202,8 +202,9 @@ def lambda_figure(table: pd.DataFrame, defaults: dict, out, stem: str = "fig_sen
 
 def claim_regions(table: pd.DataFrame, claims: list, methods: dict, defaults: dict,
                   base_setting: str | None = None) -> list[dict]:
-    """Each claim about ``base_setting`` (default: the Figure 7 setting, suites/config/roles.toml) tested at its own alpha in every cell where its arms ran, a
-    cell being a combination of the factors its methods depend on: one row per (claim, cell).
+    """Each claim about ``base_setting`` (default: the Figure 7 setting, suites/config/roles.toml) tested
+    at its own alpha in every cell where its arms ran, a cell being a combination of the factors its
+    methods depend on: one row per (claim, cell).
     No correction across cells: this maps where a claim holds; the verdicts are the claims section's."""
     if base_setting is None:
         from suites.definition.roles import figure7_setting

@@ -73,6 +73,7 @@ def _frame_rate(physics: dict) -> float:
 
 #: CartPole: settable physics, a numpy-vectorised form, 1 a step up to the step limit, the batched
 #: noise evaluation, the "3 theta + theta_dot" controller and a trainable PPO expert (suites/experts).
-ENV = EnvKind(make=_make, physics=PHYSICS, vector="suites.envs.vector:vector_cartpole", return_cap_is_step_limit=True, noise=True,
+ENV = EnvKind(make=_make, physics=PHYSICS, vector="suites.envs.vector:vector_cartpole",
+              return_cap_is_step_limit=True, noise=True,
               controllers={"controller": "suites.experts:cartpole_controller"}, ppo_expert=True,
               frame_rate=_frame_rate)

@@ -97,9 +97,10 @@ def time_learners(_job: int = 0) -> dict:
     tasks = load_tasks()
     expert, _ = load_expert(tasks[calibration()["task"]].env, calibration()["expert"])
     for s in EVAL_SEEDS:
-        act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731 (one row at a time, as suites.learners.expert.Rows)
+        act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731 (row by row, as learners.expert.Rows)
         rates.setdefault("eval", {})[s] = _eval_rate(evaluate, act, VectorCartPole, s)
-    for name in calibration()["eval_tasks"]:  # each game's own expert at max(EVAL_SEEDS) rows; their experts are controllers in Python: FlappyBird's ran 2,935 env steps/s in a run
+    # each game's own expert at max(EVAL_SEEDS) rows: controllers in Python, slower than CartPole's
+    for name in calibration()["eval_tasks"]:
         task = tasks[name]
         expert, _ = load_expert(task.env, task.expert)
         act = lambda obs: np.array([int(expert(o)) for o in obs])  # noqa: E731
