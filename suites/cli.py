@@ -201,8 +201,8 @@ def cmd_publish(args) -> int:
 def _write_pages() -> None:
     from suites.pages import write_pages
 
-    for page in write_pages(build_parser()):
-        print(f"wrote {page}")
+    for line in write_pages(build_parser()):
+        print(line)
 
 
 def cmd_leaderboard(args) -> int:

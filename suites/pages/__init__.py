@@ -113,7 +113,8 @@ def stale_pages(parser: argparse.ArgumentParser, root: Path | None = None) -> li
 
 
 def write_pages(parser: argparse.ArgumentParser, root: Path | None = None) -> list[str]:
-    """Write the pages that changed (and remove measured files no published run gives now); returns them."""
+    """Write the pages that changed (and remove measured files no published run gives now); returns
+    one line per file, "wrote PAGE" or "removed FILE"."""
     root = root or _root()
     pages = rendered(parser, root)
     changed = []
@@ -122,10 +123,10 @@ def write_pages(parser: argparse.ArgumentParser, root: Path | None = None) -> li
         if not path.exists() or path.read_text() != text:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
-            changed.append(page)
+            changed.append(f"wrote {page}")
     for path in _measured_leftovers(root, pages):
         path.unlink()
-        changed.append(str(path.relative_to(root)))
+        changed.append(f"removed {path.relative_to(root)}")
     return changed
 
 
