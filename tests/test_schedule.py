@@ -236,6 +236,26 @@ def test_a_run_made_beside_other_work_does_not_slow_the_estimate(tmp_path):
     assert "alone" in both.source and "shared" in both.source
 
 
+def test_a_block_that_shared_its_cpu_is_no_rate_of_this_cpu(tmp_path):
+    """Each seed's worker info carries the block's CPU seconds and clock so far; the last one's share
+    below SHARED (here 0.4: half the CPU was another process's) keeps the block out of the rates, while
+    a block at full share and a block of a run from before (no share: NaN) count."""
+    run = fake_run(tmp_path / "run")
+    manifest = json.loads((run / "manifest.json").read_text())
+    clocks = {0: {"cpu_s": 0.9, "run_s": 1.0}, 1: {"cpu_s": 2.0, "run_s": 5.0}}  # ppo's seeds: seed 1 sent last
+    for entry in manifest["trials"].values():
+        ppo = entry["method"]["name"] == "ppo"
+        entry["worker"].update(clocks[entry["seed"]] if ppo else {"cpu_s": 2.9, "run_s": 3.0})
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    t = rates.block_timings(run).set_index("block")
+    assert t.loc["cartpole__ppo__seeds0-1", "cpu_share"] == pytest.approx(0.4)
+    assert t.loc["cartpole__expert__seeds0", "cpu_share"] == pytest.approx(2.9 / 3.0)
+    points = rates.measured_points(t.reset_index().assign(run="r"))
+    assert "ppo" not in points and points["eval"] == {1: 1000.0}
+    older = rates.block_timings(fake_run(tmp_path / "older")).assign(run="o")
+    assert older["cpu_share"].isna().all() and rates.measured_points(older)["ppo"] == {2: pytest.approx(200.0)}
+
+
 def test_the_estimate_against_a_finished_runs_clocks(tmp_path):
     from suites.execution.estimate.accuracy import estimate_vs_measured
 

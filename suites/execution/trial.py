@@ -257,13 +257,16 @@ def _run_block(spec: dict, outbox, scratch: Path, began: float) -> dict:
         timed = time.perf_counter()
         info["calibration_before"] = calibrate()
         began += time.perf_counter() - timed  # the gate's timing of the machine is not the block's set-up
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     written: dict[int, pd.DataFrame] = {}
     saved: dict[int, bytes | None] = {}
     sent: set[str] = set()
 
     def send_seed(i: int) -> None:
-        outbox.send(channel.seed_message(ids[i], runs.records_bytes(written[i]), info, saved[i]))
+        # this process's CPU seconds beside the clock's since the block began: below the clock, the
+        # block shared its CPU (another process, a busy host), and its clock is no rate of this CPU
+        clocks = {"cpu_s": round(time.process_time() - cpu_start, 3), "run_s": round(time.perf_counter() - start, 3)}
+        outbox.send(channel.seed_message(ids[i], runs.records_bytes(written[i]), {**info, **clocks}, saved[i]))
         sent.add(ids[i])
 
     try:

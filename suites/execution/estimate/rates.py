@@ -116,6 +116,9 @@ def block_timings(run_dir: Path, records: pd.DataFrame | None = None) -> pd.Data
         clock = float(pd.concat([own["wall_time"], noise["wall_time"]]).max())
         known = [float(e["worker"]["set_up_s"]) for e in entries if "set_up_s" in (e.get("worker") or {})]
         set_up = max(known) if known else math.nan
+        last = max((e["worker"] for e in entries if "cpu_s" in (e.get("worker") or {})),
+                   key=lambda w: w["run_s"], default=None)  # the last seed's message: the block's clocks
+        cpu_share = float(last["cpu_s"]) / float(last["run_s"]) if last and float(last["run_s"]) > 0 else math.nan
         rows.append({
             "block": block, "setting": setting["name"], "task": setting["task"], "method": method["name"],
             "learner": method["learner"], "kind": kind(method), "seeds": len(seeds),
@@ -128,13 +131,16 @@ def block_timings(run_dir: Path, records: pd.DataFrame | None = None) -> pd.Data
             "cpu_model": (first.get("worker") or {}).get("cpu_model") or machine.get("cpu_model", ""),
             "cpu": (first.get("worker") or {}).get("cpu") or run_cpu,
             "run_cpus": run_cpus(manifest), "run_seconds": float(manifest.get("wall_time_s") or math.nan),
+            "cpu_share": cpu_share,
         })
     return pd.DataFrame(rows, columns=TIMING_COLUMNS)
 
 
 TIMING_COLUMNS = ["block", "setting", "task", "method", "learner", "kind", "seeds", "episodes", "env_steps",
                   "seconds", "checkpoint_steps", "checkpoint_seconds", "noise_steps", "noise_seconds",
-                  "learn_seconds", "set_up_seconds", "mean_length", "cpu_model", "cpu", "run_cpus", "run_seconds"]
+                  "learn_seconds", "set_up_seconds", "mean_length", "cpu_model", "cpu", "run_cpus", "run_seconds",
+                  "cpu_share"]
+SHARED = 0.8  # a block whose process had less CPU than this share of its clock ran beside other work
 
 
 def _checkpoint_seconds(train: pd.DataFrame, checks: pd.DataFrame) -> float:
@@ -251,9 +257,13 @@ def measured_points(timings: pd.DataFrame) -> dict[str, dict[int, float]]:
 
     Each run's blocks are pooled, and of several runs the fastest counts: another process on the
     CPUs only ever slows a block, so a run made beside other work (its timings are still its own)
-    would make the estimate of an idle machine too long, and the fastest run is the closest to one."""
+    would make the estimate of an idle machine too long, and the fastest run is the closest to one.
+    A block that says it shared its CPU (``cpu_share`` below SHARED: its process's CPU seconds against
+    its clock; runs from before have none) does not count at all."""
     from suites.definition.protocol import EVAL_EPISODES
 
+    if "cpu_share" in timings:
+        timings = timings[~(timings["cpu_share"] < SHARED)]  # NaN (not measured) stays
     out: dict[str, dict[int, float]] = {}
 
     def keep(name: str, at: int, steps: float, seconds: float) -> None:
