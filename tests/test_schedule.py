@@ -256,6 +256,22 @@ def test_a_block_that_shared_its_cpu_is_no_rate_of_this_cpu(tmp_path):
     assert older["cpu_share"].isna().all() and rates.measured_points(older)["ppo"] == {2: pytest.approx(200.0)}
 
 
+def test_blocks_resumed_from_a_published_part_have_no_clock_and_no_say(tmp_path):
+    """A run resumed from a published part: the part's records carry no wall_time, so its blocks have
+    no clock. They neither count their steps against no seconds in the rates, nor give their run a
+    start-up (the estimate would read NaN)."""
+    run = fake_run(tmp_path / "run")
+    records = pd.read_parquet(run / "records.parquet")
+    records.loc[records["method"] == "ppo", "wall_time"] = float("nan")
+    records.to_parquet(run / "records.parquet")
+    t = rates.block_timings(run).assign(run="resumed")
+    assert t.set_index("block").loc["cartpole__ppo__seeds0-1", ["seconds", "learn_seconds"]].isna().all()
+    points = rates.measured_points(t)
+    assert "ppo" not in points and points["eval"] == {1: 1000.0}
+    whole = rates.block_timings(fake_run(tmp_path / "whole")).assign(run="whole")
+    assert rates.start_up(t) == 0.0 and rates.start_up(pd.concat([t, whole])) == pytest.approx(14.5)
+
+
 def test_the_estimate_against_a_finished_runs_clocks(tmp_path):
     from suites.execution.estimate.accuracy import estimate_vs_measured
 

@@ -187,10 +187,14 @@ def _timings(folder: Path) -> list[str]:
     if not path.exists():
         return []
     t = pd.read_csv(path)
+    untimed = int(t["seconds"].isna().sum())  # blocks resumed from a published part: their records have no clock
+    t = t[t["seconds"] > 0]
     by = t.groupby("learner").agg(blocks=("block", "size"), seconds=("seconds", "sum"), steps=("env_steps", "sum"))
     rows = [f"| {learner} | {int(r.blocks)} | {r.seconds:,.0f} | {r.steps:,.0f} | {r.steps / r.seconds:,.0f} |"
             for learner, r in by.iterrows()]
-    return ["Block clocks (`timings.csv`, what the dry-run's rates are read from):", "",
+    note = (f" {untimed} blocks came from a published part of the run, whose records carry no clock, and are left out."
+            if untimed else "")
+    return [f"Block clocks (`timings.csv`, what the dry-run's rates are read from).{note}", "",
             "| learner | blocks | block-seconds | env steps | env steps/s per block |", "|---|---|---|---|---|", *rows, ""]
 
 

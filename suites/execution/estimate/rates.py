@@ -273,8 +273,9 @@ def measured_points(timings: pd.DataFrame) -> dict[str, dict[int, float]]:
 
     by_run = timings.groupby("run") if "run" in timings else [(None, timings)]
     for _, run in by_run:
+        timed = run[run["learn_seconds"].notna()]  # a block resumed from a published part has no clock
         for by in (["kind"], ["kind", "task"]):  # a kind over all tasks, and in each task ("dqfd@catcher")
-            for keys, rows in run.groupby([*by, "seeds"]):
+            for keys, rows in timed.groupby([*by, "seeds"]):
                 keep("@".join(keys[:-1]), int(keys[-1]), rows["env_steps"].sum(), rows["learn_seconds"].sum())
         for name, steps, seconds, at in (("checkpoint", "checkpoint_steps", "checkpoint_seconds", EVAL_EPISODES),
                                          ("noise", "noise_steps", "noise_seconds", 1)):
@@ -320,7 +321,7 @@ def start_up(timings: pd.DataFrame) -> float:
     gaps = []
     for _, rows in timings.groupby("run") if "run" in timings else []:
         wall = float(rows["run_seconds"].iloc[0])
-        if math.isfinite(wall):
+        if math.isfinite(wall) and rows["seconds"].notna().all():  # every block timed (none from a published part)
             costs = sorted(rows["seconds"], reverse=True)
             gaps.append(max(wall - simulate(costs, int(rows["run_cpus"].iloc[0])).makespan, 0.0))
     return float(np.median(gaps)) if gaps else 0.0
