@@ -13,7 +13,6 @@ import math
 import os
 from dataclasses import dataclass
 
-from suites import learners
 from suites.definition.registry import (MAX_EPISODES, MAX_SEEDS, MAX_TRIALS, Method, Setting, Suite,
                                         definitions_digest, extended, load_hyperparams, load_methods, load_tasks)
 from suites.execution.estimate.cost import estimate_seconds
@@ -28,7 +27,7 @@ def _at_smoke_budget(suite: Suite, method: Method, budget: int, params: dict, ep
     """(method, episodes, params) of a smoke trial: the suite's smoke params for PPO, each learner's
     caps (what its trials spend outside the episodes: ``Learner.smoke_caps``), fixed-policy evaluations and PPO-finetune's pre-training within the budget. ``episodes``: the
     count asked for on the command line, which every learner then gets, DQfD too."""
-    learner = None if method.is_plugin else learners.get(method.learner)
+    learner = method.kind  # None for a plug-in
     if learner is not None and learner.smoke_params:
         params.update(suite.smoke_params)
     for key, cap in (learner.smoke_caps if learner is not None else {}).items():

@@ -6,6 +6,7 @@ from __future__ import annotations
 import fcntl
 import os
 from contextlib import ExitStack, contextmanager
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +26,10 @@ def _locked(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+@lru_cache(maxsize=1)
 def _code_hash() -> str:
     """The learner's and the environments' source: a cached pre-training is reused only by the code
-    that made it."""
+    that made it. Once per process: every seed's file name needs it, and the source does not change."""
     import hashlib
 
     import rlbnk_baselines.configs

@@ -31,6 +31,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from suites import learners
+from suites.definition.plugins import is_plugin
 from suites.definition.registry import CONFIG_DIR
 from suites.locations import CACHE, MEASURED_TIMINGS
 from suites.store import phases
@@ -50,10 +52,8 @@ def kind(method) -> str:
     """What sets a block's speed: its learner's speed kind (``Learner.speed``) and, for a learner a guide
     steers, the RLBNK guide it consults every step (a plug-in counts as PPO). ``method``: a Method or a
     manifest dict."""
-    from suites import learners
-
     get = method.get if isinstance(method, dict) else lambda k: getattr(method, k)
-    if ":" in get("learner"):
+    if is_plugin(get("learner")):
         return "ppo"
     guide = get("guide")
     speed = learners.get(get("learner")).speed
