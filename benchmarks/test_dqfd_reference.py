@@ -16,7 +16,7 @@ runs a real 5-seed CartPole block through ``suites.execution.trial.run_trial`` (
 issue's measure; ``RLBNK_BLOCK_EPISODES`` for fewer) against the reference at S = 5 timed right
 after it.
 
-    taskset -c 0 python -m pytest benchmarks/test_dqfd_reference.py -p no:xdist
+    taskset -c 0 python -m pytest benchmarks/test_dqfd_reference.py -n 0
 
 Needs the ``jax`` extra (``pip install -e ".[jax]"``); skipped without it. XLA is held to one thread
 (set before jax is imported); ``cpu_per_wall`` in ``extra_info`` (process CPU seconds / wall seconds

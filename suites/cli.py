@@ -438,6 +438,7 @@ def _run_suite(args, suite) -> int:
                   "round, then only the arms of undecided claims:")
             print(plan(suite, seeds=planned[0], episodes=episodes, smoke=smoke)
                   .describe(cpus=args.num_cpus, seeds_per_trial=args.seeds_per_trial))
+            _warn_kernel()  # after the rates line, which names the kernel
             return 0
         run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
         _warn_drift()
@@ -451,6 +452,7 @@ def _run_suite(args, suite) -> int:
         the_plan = plan(suite, seeds=seeds, episodes=episodes, smoke=smoke)
         if args.dry_run:
             print(the_plan.describe(cpus=_dry_run_cpus(args), seeds_per_trial=args.seeds_per_trial))
+            _warn_kernel()  # after the rates line, which names the kernel
             return 0
         run_dir = args.resume.resolve() if args.resume is not None else new_run_dir(suite.name, args.out)
         _warn_drift()
@@ -471,11 +473,24 @@ def _run_suite(args, suite) -> int:
 
 
 def _warn_drift() -> None:
+    """The environment's differences from the committed one: packages off the lock (a warning), a
+    BLAS kernel chosen by an environment variable (a note)."""
     from suites.execution.provenance import drift_warning, package_drift
 
     warning = drift_warning(package_drift())
     if warning:
         print(warning, file=sys.stderr, flush=True)
+    _warn_kernel()
+
+
+def _warn_kernel() -> None:
+    """The records' digits and the dry-run's rates are this kernel's: say so where the environment
+    chose it. On stdout, beside the plan: it is no error."""
+    from suites.execution.provenance import kernel_warning
+
+    note = kernel_warning()
+    if note:
+        print(note, flush=True)
 
 
 def _run_folders(run_dirs: list[Path]) -> None:

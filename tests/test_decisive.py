@@ -105,3 +105,14 @@ def test_near_the_cap_an_undecided_claim_names_the_cap_bound():
     r = evaluate_claims(frame, [_c("cap", margin=25.0)], n_boot=0)[0]
     assert r.verdict == "inconclusive" and r.seeds_reason == "cap floor"
     assert "near the cap" in seeds_words(r) and "0.36" in seeds_words(r)
+    # and how many seeds any test valid on [0, 500] would need: 0.95^n <= 0.05 from n = 59 on
+    assert r.seeds_floor == 59 and "below 59 seeds per arm" in seeds_words(r)
+
+
+def test_the_cap_floors_fewest_seeds_are_where_the_floor_first_falls_to_the_level():
+    fewest = R.cap_floor_seeds(25 / 500, 0.05)
+    for n in (58, 59, 60):  # a method and a baseline at the cap on every seed: the floor alone binds
+        p = R.cap_floor(np.full(n, 500.0), np.full(n, 500.0), 25.0, 500.0)[1]
+        assert (p <= 0.05) == (n >= fewest)
+    assert fewest == 59 and R.cap_floor_seeds(25 / 500, 0.05 / 24) == 121
+    assert R.cap_floor_seeds(0.0, 0.05) is None

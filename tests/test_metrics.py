@@ -20,6 +20,15 @@ def test_episodes_to_threshold_and_censoring():
     assert math.isnan(metrics.episodes_to_threshold(r[:2], 0, window=3))  # no full window
 
 
+def test_a_window_whose_mean_is_exactly_the_threshold_reaches_it_on_every_blas_kernel():
+    # Catcher, 20-episode window, threshold 25: seed 19 of normal-auto's RLBNK-concat, whose window
+    # ending at episode 186 sums to 500. A mean taken as a dot with 1/20 gave 24.999999999999996 under
+    # OpenBLAS's SkylakeX kernel (so 187) and 25.0 under Haswell (186)
+    window = [7, 25, 5, 27, 27, 27, 26, 29, 29, 27, 27, 27, 24, 25, 29, 27, 29, 26, 29, 28]
+    r = np.r_[np.zeros(5), window]
+    assert sum(window) == 500 and metrics.episodes_to_threshold(r, 25, window=20) == 25
+
+
 def test_moving_average():
     np.testing.assert_allclose(metrics.moving_average([1, 2, 3, 4], 2), [1, 1.5, 2.5, 3.5])
 

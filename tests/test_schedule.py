@@ -323,7 +323,7 @@ def test_a_runs_cache_dir_holds_the_calibration_its_dry_run_uses(tmp_path):
                                                 "PYTHONPATH": str(Path(__file__).resolve().parent.parent)},
                              capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
-        return out.stdout.splitlines()[-1]
+        return next(line for line in out.stdout.splitlines() if line.startswith("rates: "))
 
     assert dry_run("--cache-dir", str(cache)).startswith("rates: calibrated on this machine (the test's")
     assert not dry_run().startswith("rates: calibrated")  # the default folder (results/cache here) has none
@@ -372,3 +372,22 @@ def test_a_kind_timed_at_one_block_size_takes_its_learners_batching_gain():
                          gain={"ppo": {1: 20000.0, 5: 50000.0}, "ppo_switch": {5: 40000.0}})
     assert source.rate("ppo_switch", 5) == 40000.0
     assert source.rate("ppo_switch", 1) == pytest.approx(40000.0 * 20000 / 50000)
+
+
+def test_a_blas_kernel_chosen_by_the_environment_is_said(monkeypatch):
+    from suites.execution import provenance
+
+    avx512 = {"flags": "avx2 fma avx512f avx512bw avx512vl avx512dq"}
+    monkeypatch.setattr(provenance, "_cpuinfo", lambda: avx512)
+    monkeypatch.delenv("OPENBLAS_CORETYPE", raising=False)
+    assert provenance.kernel_warning() is None  # OpenBLAS chose: nothing to say
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")
+    monkeypatch.setattr(provenance, "blas_kernel", lambda: "Haswell")
+    line = provenance.kernel_warning()
+    assert "OPENBLAS_CORETYPE=Haswell" in line and "AVX2 kernels, slower" in line
+    monkeypatch.setattr(provenance, "blas_kernel", lambda: "SkylakeX")  # forced to what the CPU does anyway
+    line = provenance.kernel_warning()
+    assert "OPENBLAS_CORETYPE=Haswell" in line and "slower" not in line
+    monkeypatch.setattr(provenance, "_cpuinfo", lambda: {"flags": "avx2 fma"})  # a Zen 1: AVX2 is its best
+    monkeypatch.setattr(provenance, "blas_kernel", lambda: "Haswell")
+    assert "slower" not in provenance.kernel_warning()

@@ -30,8 +30,11 @@ def episodes_to_threshold(returns: np.ndarray, threshold: float, window: int = S
     returns = np.asarray(returns, dtype=float)
     if len(returns) < window:
         return float("nan")
-    trailing = np.convolve(returns, np.ones(window) / window, mode="valid")
-    hits = np.flatnonzero(trailing >= threshold)
+    # window sums from a running sum, against threshold x window: exact for integer returns, and the
+    # same bits on every CPU (np.convolve's dot goes through BLAS, whose kernels round a mean of
+    # exactly the threshold either way: 25.0 or 24.999... for a Catcher window summing to 500)
+    total = np.cumsum(np.insert(returns, 0, 0.0))
+    hits = np.flatnonzero(total[window:] - total[:-window] >= threshold * window)
     return float(hits[0] + window) if len(hits) else float("nan")
 
 

@@ -133,6 +133,26 @@ def blas_kernel() -> str | None:
     return None
 
 
+AVX512_BLAS = ("SkylakeX", "Cooperlake", "SapphireRapids")  # OpenBLAS's core types with AVX-512 kernels
+
+
+def kernel_warning() -> str | None:
+    """One line where the environment, not OpenBLAS, chose the BLAS kernel (``OPENBLAS_CORETYPE``):
+    the records then carry that kernel's digits, and an AVX-512 CPU held to AVX2 kernels runs its
+    products slower (DQfD's update about 1.9x on a Zen 5; docs/performance.md). None otherwise."""
+    forced = os.environ.get("OPENBLAS_CORETYPE")
+    if not forced:
+        return None
+    kernel = blas_kernel()
+    line = (f"note: OPENBLAS_CORETYPE={forced} in the environment chose OpenBLAS's kernel ({kernel}); "
+            "the records carry its digits")
+    flags = set(_cpuinfo().get("flags", "").split())
+    if vector_isa(flags) == "avx512" and kernel not in AVX512_BLAS:
+        line += (", and this AVX-512 CPU runs the BLAS products on AVX2 kernels, slower "
+                 "(`env -u OPENBLAS_CORETYPE` lets OpenBLAS choose)")
+    return line
+
+
 def cpu_identity() -> dict:
     """What sets this machine's speed and the last digits of its results: the CPU (vendor, family,
     model, name), the vector ISA the kernels use, numpy's BLAS kernel and torch's (which follows the
@@ -165,6 +185,7 @@ def compute_info() -> dict:
         "torch_threads": torch.get_num_threads(),
         "thread_env": {k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
                        if k in os.environ},
+        "blas_env": {k: v for k, v in os.environ.items() if k.startswith("OPENBLAS_") and k != "OPENBLAS_NUM_THREADS"},
     }
 
 

@@ -178,6 +178,9 @@ def _claims_table(claims: pd.DataFrame) -> list[str]:
                     if len(tests) == 1 and not pd.isna(first["difference"]) else "")
         needed = first["claim_seeds_needed"]
         needed = "" if pd.isna(needed) else f"{needed:g} ({first['claim_seeds_verdict']})"
+        floor, reason = first.get("claim_seeds_floor"), first.get("claim_seeds_reason")
+        if not needed and reason in ("cap floor", "family") and not pd.isna(floor):
+            needed = f">= {floor:g} ({reason})"  # the fewest at which any test could decide it
         lines.append(f"| `{claim_id}` | {first['claim_verdict']} | {len(tests)} | {estimate} | {needed} |")
     return lines
 

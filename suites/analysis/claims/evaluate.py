@@ -28,6 +28,7 @@ from suites.analysis import stats
 from suites.analysis.claims.decisive import decisive_seeds
 from suites.analysis.claims.evaluators import MIN_SEEDS, Arms, below, evaluate_element, split, margin_of
 from suites.analysis.claims.hypotheses import pointed_verdict, seeds_for_power
+from suites.analysis.claims.resampling import cap_floor_seeds
 from suites.analysis.claims.results import DECIDED, ClaimResult, ElementResult
 from suites.analysis.claims.spending import fractions
 from suites.analysis.claims.verdict import claim_verdict, test_verdict
@@ -95,6 +96,8 @@ def _why_open(own: list[ElementResult], res: ClaimResult, floor: int | None, see
         res.seeds_reason = "cap so far"
     elif any(t.cap_floor > t.level for t in open_tests):  # returns in [0, cap]: no test could say more
         res.seeds_reason = "cap floor"
+        res.seeds_floor = max((n for t in open_tests if t.cap_floor > t.level
+                               for n in [cap_floor_seeds(t.cap_rate, t.level)] if n is not None), default=None)
     elif any(t.sd_unit == 0 or math.isnan(t.estimate) for t in open_tests):
         res.seeds_reason = "no spread"
     elif res.seeds_verdict == "inconclusive":

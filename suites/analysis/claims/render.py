@@ -76,8 +76,10 @@ def seeds_words(r: ClaimResult) -> str:
         return "every seed at the task's largest return so far: the next round may part the arms"
     if r.seeds_reason == "cap floor":
         floor = max((t.cap_floor for t in r.tests), default=0.0)
+        fewest = (f"; no test valid for every return in [0, cap] decides it below {r.seeds_floor} seeds per arm"
+                  if r.seeds_floor is not None else "")
         return (f"near the cap: the seeds at it cannot rule out rare bad seeds that would matter (cap bound "
-                f"p >= {floor:.2g}; it falls only as seeds are added)")
+                f"p >= {floor:.2g}; it falls only as seeds are added){fewest}")
     if r.seeds_reason == "no spread":
         return "no seed count planned (no spread: an arm's seeds all alike)"
     if r.seeds_reason == "within":

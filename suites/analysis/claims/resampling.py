@@ -241,6 +241,18 @@ def cap_floor(a: np.ndarray, b: np.ndarray, c: float, cap: float | None) -> tupl
     return floor_for, floor_against
 
 
+def cap_floor_seeds(rate: float, level: float) -> int | None:
+    """The fewest seeds per arm at which a cap floor of ``rate`` (``c / cap``) can fall to ``level``:
+    every seed of the arm at risk at the cap, ``(1 - rate) ** n <= level``. It is the bound of the
+    arithmetic, not of this test: a baseline at the cap on ``1 - rate`` of its seeds and at 0 on the
+    rest sits on the null's boundary and shows no seed below the cap in ``n`` seeds with probability
+    ``(1 - rate) ** n``, so no test valid for every distribution on [0, cap] rejects below it. None
+    where no floor binds."""
+    if not 0 < rate < 1 or not 0 < level < 1:
+        return None
+    return math.ceil(math.log(level) / math.log1p(-rate) - 1e-9)
+
+
 def mean_difference(a: np.ndarray, b: np.ndarray, c: float, cap: float | None = None, n_perm: int = N_PERM,
                     seed: int = 0) -> tuple[float, float]:
     """The two-sample test of the module's docstring: the larger p-value of the permutation and the

@@ -46,6 +46,7 @@ class ElementResult:
     effect_unit: float = math.nan     # the effect "seeds needed" plans for: one margin beyond the boundary
     tied: bool = False                # every value of every arm at the task's largest return
     cap_floor: float = 0.0            # the larger of the cap floors under its p-values (resampling.cap_floor)
+    cap_rate: float = 0.0             # that floor's rate of seeds below the cap, margin / cap (0: none binds)
     look: int | None = None           # the look (0-based round) at which it was decided
     note: str = ""
 

@@ -384,9 +384,10 @@ def load(cache_dir: Path | None = None, published: Path | None = None, cpu: str 
                      {**table, **measured_points(same)}, table, table_fit, lengths, gap, at_budget)
     measured = measured_points(timings)
     if measured:
-        others = sorted({f"{name} ({key})" for name, key in zip(timings["cpu_model"].astype(str), timings["cpu"])})
-        return Rates(f"UNCALIBRATED: rates of {'; '.join(others)} measured in the published {runs(timings)}, "
-                     + hint, False, {**table, **measured}, table, table_fit, lengths, gap, at_budget)
+        others = [f"{name} ({key}) measured in the published {runs(t)}"  # each CPU with its own runs
+                  for (name, key), t in timings.groupby([timings["cpu_model"].astype(str), "cpu"], sort=True)]
+        return Rates(f"UNCALIBRATED: rates of {'; '.join(others)}, " + hint, False, {**table, **measured}, table,
+                     table_fit, lengths, gap, at_budget)
     return Rates("UNCALIBRATED: suites/config/costs.toml, rates of another machine type, " + hint, False, table,
                  table, table_fit, lengths, 0.0)
 
