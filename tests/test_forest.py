@@ -59,7 +59,7 @@ def test_a_claim_its_family_cannot_decide_is_drawn_hollow_and_counted_apart(tmp_
     forest_figure([too_few, near], tmp_path)
     faces, legend = drawn[0]
     assert faces[0] == "white" and faces[1] != "white"  # the first row on top: the hollow one
-    assert legend[:2] == ["inconclusive: could decide, undecided (1)", "inconclusive: too few seeds for its family (1)"]
+    assert legend[:2] == ["inconclusive: could decide, undecided (1)", "inconclusive: too few seeds to decide (its family, or the cap) (1)"]
 
 
 def test_panels_group_by_figure_and_center_in_order():

@@ -391,3 +391,16 @@ def test_a_blas_kernel_chosen_by_the_environment_is_said(monkeypatch):
     monkeypatch.setattr(provenance, "_cpuinfo", lambda: {"flags": "avx2 fma"})  # a Zen 1: AVX2 is its best
     monkeypatch.setattr(provenance, "blas_kernel", lambda: "Haswell")
     assert "slower" not in provenance.kernel_warning()
+
+
+def test_an_adaptive_runs_rounds_share_its_start_up():
+    """Each round of an adaptive run is a plan of its own, run after the one before: scheduling all its
+    blocks as one plan called the rounds' waits start-up (1:31 for a 5-seed plan against about 0:25)."""
+    def block(name, seconds, round_):
+        return {"block": name, "seconds": seconds, "set_up_seconds": 0.0, "run": "auto", "run_cpus": 2,
+                "run_seconds": 2 * 100.0 + 2 * 20.0, "round": round_}
+
+    # two rounds of two 100 s blocks on 2 CPUs, 20 s of start and look each: 240 s in all
+    t = pd.DataFrame([block("a", 100.0, 0), block("b", 100.0, 0), block("c", 100.0, 1), block("d", 100.0, 1)])
+    assert rates.start_up(t) == pytest.approx(20.0)
+    assert rates.start_up(t.assign(round=float("nan"))) == pytest.approx(40.0)  # a fixed plan: one schedule

@@ -32,9 +32,10 @@ VERDICT_COLORS = {
     "inconclusive": "#999999",     # grey
 }
 OTHER_COLOR = "#000000"
-# an undecided claim whose family cannot decide at the seeds run (``ClaimResult.seeds_reason``) is
-# drawn hollow, apart from one that could and whose estimate lies too near its boundary
-TOO_FEW = "inconclusive: too few seeds for its family"
+# an undecided claim that no test could decide at the seeds run (``ClaimResult.seeds_reason``: its
+# family's smallest decisive size, or the cap floor's) is drawn hollow, apart from one that could and
+# whose estimate lies too near its boundary
+TOO_FEW = "inconclusive: too few seeds to decide (its family, or the cap)"
 WITHIN = "inconclusive: could decide, undecided"
 
 
@@ -42,7 +43,7 @@ def style_of(r: ClaimResult) -> str:
     """The legend entry a result is drawn as."""
     if r.verdict != "inconclusive":
         return r.verdict
-    return TOO_FEW if r.seeds_reason == "family" else WITHIN
+    return TOO_FEW if r.seeds_reason in ("family", "cap floor") else WITHIN
 CENTER_LABELS = {
     "mean": "Δ mean",
     "median": "median − level",

@@ -21,6 +21,7 @@ costs.toml, which holds the benchmarks' S = 1, 5, 10, 20).
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import tomllib
@@ -88,6 +89,7 @@ def block_timings(run_dir: Path, records: pd.DataFrame | None = None) -> pd.Data
     records = read_records(run_dir) if records is None else records  # given: a run still going (publish --partial)
     machine = manifest.get("machine") or {}
     run_cpu = identity_key(run_identity(manifest))
+    looks = (((manifest.get("plan") or {}).get("adaptive")) or {}).get("looks")  # an adaptive run's rounds
     by_block: dict[str, list[dict]] = {}
     for entry in (manifest.get("trials") or {}).values():
         if "block" in entry:
@@ -131,7 +133,7 @@ def block_timings(run_dir: Path, records: pd.DataFrame | None = None) -> pd.Data
             "cpu_model": (first.get("worker") or {}).get("cpu_model") or machine.get("cpu_model", ""),
             "cpu": (first.get("worker") or {}).get("cpu") or run_cpu,
             "run_cpus": run_cpus(manifest), "run_seconds": float(manifest.get("wall_time_s") or math.nan),
-            "cpu_share": cpu_share,
+            "cpu_share": cpu_share, "round": bisect.bisect_right(looks, seeds[0]) if looks else math.nan,
         })
     return pd.DataFrame(rows, columns=TIMING_COLUMNS)
 
@@ -139,7 +141,7 @@ def block_timings(run_dir: Path, records: pd.DataFrame | None = None) -> pd.Data
 TIMING_COLUMNS = ["block", "setting", "task", "method", "learner", "kind", "seeds", "episodes", "env_steps",
                   "seconds", "checkpoint_steps", "checkpoint_seconds", "noise_steps", "noise_seconds",
                   "learn_seconds", "set_up_seconds", "mean_length", "cpu_model", "cpu", "run_cpus", "run_seconds",
-                  "cpu_share"]
+                  "cpu_share", "round"]
 SHARED = 0.8  # a block whose process had less CPU than this share of its clock ran beside other work
 
 
@@ -313,7 +315,10 @@ def budget_lengths(timings: pd.DataFrame) -> dict[tuple[str, str], dict[int, flo
 def start_up(timings: pd.DataFrame) -> float:
     """A run's seconds outside its blocks: its wall time minus its blocks' seconds list-scheduled on its
     CPUs (the median over published runs; 0 when none says). Runs whose blocks carry their set-up
-    are preferred: in an older run's gap sit its blocks' set-ups too (BC's fits, for one)."""
+    are preferred: in an older run's gap sit its blocks' set-ups too (BC's fits, for one). An adaptive
+    run's rounds are scheduled one after another and its gap shared among them: each round is a
+    plan of its own, with a start and a look (counted whole, the 6 rounds of the main job made a
+    5-seed plan's start-up 1:31 against about 0:25)."""
     from suites.execution.estimate.schedule import simulate
 
     if "run" in timings and "set_up_seconds" in timings and timings["set_up_seconds"].notna().any():
@@ -322,8 +327,11 @@ def start_up(timings: pd.DataFrame) -> float:
     for _, rows in timings.groupby("run") if "run" in timings else []:
         wall = float(rows["run_seconds"].iloc[0])
         if math.isfinite(wall) and rows["seconds"].notna().all():  # every block timed (none from a published part)
-            costs = sorted(rows["seconds"], reverse=True)
-            gaps.append(max(wall - simulate(costs, int(rows["run_cpus"].iloc[0])).makespan, 0.0))
+            cpus = int(rows["run_cpus"].iloc[0])
+            rounds = [r for _, r in rows.groupby("round")] if "round" in rows and rows["round"].notna().all() \
+                else [rows]
+            busy = sum(simulate(sorted(r["seconds"], reverse=True), cpus).makespan for r in rounds)
+            gaps.append(max(wall - busy, 0.0) / len(rounds))
     return float(np.median(gaps)) if gaps else 0.0
 
 
