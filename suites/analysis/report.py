@@ -256,7 +256,8 @@ def headline_markdown(table: pd.DataFrame, manifest: dict, manifest_hash: str, m
               f"on {run_cpus(manifest)} CPUs, manifest sha256 "
               f"`{manifest_hash[:16]}` (its commit and packages), lock sha256 "
               f"`{(env.get('lock_sha256') or '')[:16]}`, {len(env.get('differs') or {})} package(s) off the lock, "
-              f"on {identity_label(run_identity(manifest))}: its digits are that CPU's and kernels'.{stopped}"]
+              f"on {identity_label(run_identity(manifest))}: its digits are its kernels' (a CPU whose manifest "
+              f"names the same kernels reproduces them).{stopped}"]
     return "\n".join(lines) + "\n"
 
 
