@@ -96,8 +96,8 @@ def _why_open(own: list[ElementResult], res: ClaimResult, floor: int | None, see
         res.seeds_reason = "cap so far"
     elif any(t.cap_floor > t.level for t in open_tests):  # returns in [0, cap]: no test could say more
         res.seeds_reason = "cap floor"
-        res.seeds_floor = max((n for t in open_tests if t.cap_floor > t.level
-                               for n in [cap_floor_seeds(t.cap_rate, t.level)] if n is not None), default=None)
+        fewest = [cap_floor_seeds(t.cap_rate, t.level) for t in open_tests if t.cap_floor > t.level]
+        res.seeds_floor = max((n for n in fewest if n is not None), default=None)
     elif any(t.sd_unit == 0 or math.isnan(t.estimate) for t in open_tests):
         res.seeds_reason = "no spread"
     elif res.seeds_verdict == "inconclusive":

@@ -164,9 +164,8 @@ def compare(df: Arms, e: Element, n_boot: int, seed: int) -> ElementResult:
     pv = _oriented(e, lambda c: perm.mean_difference(a, b, c, top, seed=seed))
     floors = [(max(perm.cap_floor(a, b, sign * c, top)), abs(c) / top) for c in thresholds(e.hypothesis, e.margin)
               if top]
-    r.cap_floor, r.cap_rate = max(floors, default=(0.0, 0.0))
-    if r.cap_floor == 0:
-        r.cap_rate = 0.0
+    floor, rate = max(floors, default=(0.0, 0.0))
+    r.cap_floor, r.cap_rate = floor, (rate if floor > 0 else 0.0)  # a rate only where a floor binds
     tied = at_cap(df, e, [(s, e.method, a), (s, e.baseline, b)])
     return _decide(r, pv, e.margin, min(a.size, b.size), a.var() == 0 and b.var() == 0, tied)
 
